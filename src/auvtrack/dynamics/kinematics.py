@@ -1,0 +1,206 @@
+"""Kinematics of paper eq. (2): eta' = J(eta) (v + v_c), Euler angles zyx and unit quaternions.
+
+Conventions (Fossen 2021, ch. 2): eta = [x, y, z, phi, theta, psi] in NED, body rates
+v = [u, v, w, p, q, r] in FRD, J(eta) = blockdiag(R_nb(Theta), T(Theta)) with
+R_nb = Rz(psi) Ry(theta) Rx(phi) (body to NED) and T mapping body angular rates to Euler
+angle rates. T is singular at theta = +-pi/2.
+
+All functions are numba-compiled, pure, and write into caller-provided arrays where they
+produce matrices, so the simulation kernels can call them without allocating.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+PI = math.pi
+
+
+@njit(cache=True)
+def wrap_angle(a: float) -> float:
+    """Wrap an angle to (-pi, pi] [rad]."""
+    w = math.fmod(a + PI, 2.0 * PI)
+    if w <= 0.0:
+        w += 2.0 * PI
+    return w - PI
+
+
+@njit(cache=True)
+def rotation_nb(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
+    """R_nb(Theta) = Rz(psi) Ry(theta) Rx(phi), body to NED (Fossen 2021, eq. 2.18).
+
+    Parameters
+    ----------
+    phi, theta, psi : float
+        Roll, pitch, yaw [rad].
+    out : (3, 3) float array
+        Receives R_nb.
+    """
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    cpsi, spsi = math.cos(psi), math.sin(psi)
+    out[0, 0] = cpsi * cth
+    out[0, 1] = -spsi * cphi + cpsi * sth * sphi
+    out[0, 2] = spsi * sphi + cpsi * cphi * sth
+    out[1, 0] = spsi * cth
+    out[1, 1] = cpsi * cphi + sphi * sth * spsi
+    out[1, 2] = -cpsi * sphi + sth * spsi * cphi
+    out[2, 0] = -sth
+    out[2, 1] = cth * sphi
+    out[2, 2] = cth * cphi
+
+
+@njit(cache=True)
+def euler_rate_matrix(phi: float, theta: float, out: np.ndarray) -> None:
+    """T(Theta): Theta' = T omega_b (Fossen 2021, eq. 2.41). Singular at theta = +-pi/2."""
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, tth = math.cos(theta), math.tan(theta)
+    out[0, 0] = 1.0
+    out[0, 1] = sphi * tth
+    out[0, 2] = cphi * tth
+    out[1, 0] = 0.0
+    out[1, 1] = cphi
+    out[1, 2] = -sphi
+    out[2, 0] = 0.0
+    out[2, 1] = sphi / cth
+    out[2, 2] = cphi / cth
+
+
+@njit(cache=True)
+def euler_rate_matrix_inv(phi: float, theta: float, out: np.ndarray) -> None:
+    """T^-1(Theta): omega_b = T^-1 Theta' (Fossen 2021, eq. 2.42); defined for all angles."""
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    out[0, 0] = 1.0
+    out[0, 1] = 0.0
+    out[0, 2] = -sth
+    out[1, 0] = 0.0
+    out[1, 1] = cphi
+    out[1, 2] = cth * sphi
+    out[2, 0] = 0.0
+    out[2, 1] = -sphi
+    out[2, 2] = cth * cphi
+
+
+@njit(cache=True)
+def jacobian(eta: np.ndarray, out: np.ndarray) -> None:
+    """J(eta) = blockdiag(R_nb, T), (6, 6) (paper eq. (2))."""
+    for i in range(6):
+        for j in range(6):
+            out[i, j] = 0.0
+    rotation_nb(eta[3], eta[4], eta[5], out[0:3, 0:3])
+    euler_rate_matrix(eta[3], eta[4], out[3:6, 3:6])
+
+
+@njit(cache=True)
+def jacobian_inv(eta: np.ndarray, out: np.ndarray) -> None:
+    """J^-1(eta) = blockdiag(R_nb^T, T^-1), (6, 6)."""
+    for i in range(6):
+        for j in range(6):
+            out[i, j] = 0.0
+    r = np.empty((3, 3))
+    rotation_nb(eta[3], eta[4], eta[5], r)
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = r[j, i]
+    euler_rate_matrix_inv(eta[3], eta[4], out[3:6, 3:6])
+
+
+@njit(cache=True)
+def jacobian_dot(eta: np.ndarray, eta_dot: np.ndarray, out: np.ndarray) -> None:
+    """dJ/dt along a motion with Euler-angle rates eta_dot[3:6], closed form, (6, 6).
+
+    R' = R S(omega) with omega = T^-1(Theta) Theta' (Fossen 2021, eq. 2.56), and T' from the
+    partial derivatives of T with respect to phi and theta.
+    """
+    phi, theta, psi = eta[3], eta[4], eta[5]
+    dphi, dth = eta_dot[3], eta_dot[4]
+    for i in range(6):
+        for j in range(6):
+            out[i, j] = 0.0
+    r = np.empty((3, 3))
+    rotation_nb(phi, theta, psi, r)
+    tinv = np.empty((3, 3))
+    euler_rate_matrix_inv(phi, theta, tinv)
+    w = tinv @ eta_dot[3:6]
+    # R S(w): column j of S(w) is w x e_j
+    s = np.zeros((3, 3))
+    s[0, 1] = -w[2]
+    s[0, 2] = w[1]
+    s[1, 0] = w[2]
+    s[1, 2] = -w[0]
+    s[2, 0] = -w[1]
+    s[2, 1] = w[0]
+    rd = r @ s
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = rd[i, j]
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    tth = sth / cth
+    sec2 = 1.0 / (cth * cth)
+    # d/dt of T entries
+    out[3, 3] = 0.0
+    out[3, 4] = cphi * tth * dphi + sphi * sec2 * dth
+    out[3, 5] = -sphi * tth * dphi + cphi * sec2 * dth
+    out[4, 3] = 0.0
+    out[4, 4] = -sphi * dphi
+    out[4, 5] = -cphi * dphi
+    out[5, 3] = 0.0
+    out[5, 4] = cphi / cth * dphi + sphi * sth * sec2 * dth
+    out[5, 5] = -sphi / cth * dphi + cphi * sth * sec2 * dth
+
+
+@njit(cache=True)
+def rotation_from_quaternion(q: np.ndarray, out: np.ndarray) -> None:
+    """R_nb(q) for q = [eta, eps1, eps2, eps3] (scalar first), normalised first
+    (Fossen 2021, eq. 2.72)."""
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    e0, e1, e2, e3 = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+    out[0, 0] = 1.0 - 2.0 * (e2 * e2 + e3 * e3)
+    out[0, 1] = 2.0 * (e1 * e2 - e3 * e0)
+    out[0, 2] = 2.0 * (e1 * e3 + e2 * e0)
+    out[1, 0] = 2.0 * (e1 * e2 + e3 * e0)
+    out[1, 1] = 1.0 - 2.0 * (e1 * e1 + e3 * e3)
+    out[1, 2] = 2.0 * (e2 * e3 - e1 * e0)
+    out[2, 0] = 2.0 * (e1 * e3 - e2 * e0)
+    out[2, 1] = 2.0 * (e2 * e3 + e1 * e0)
+    out[2, 2] = 1.0 - 2.0 * (e1 * e1 + e2 * e2)
+
+
+@njit(cache=True)
+def quaternion_rate(q: np.ndarray, w: np.ndarray, gamma: float, out: np.ndarray) -> None:
+    """q' = 1/2 T_q(q) omega + gamma/2 (1 - q^T q) q (Fossen 2021, eqs. 2.82 and 2.95)."""
+    e0, e1, e2, e3 = q[0], q[1], q[2], q[3]
+    corr = 0.5 * gamma * (1.0 - (e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3))
+    out[0] = 0.5 * (-e1 * w[0] - e2 * w[1] - e3 * w[2]) + corr * e0
+    out[1] = 0.5 * (e0 * w[0] - e3 * w[1] + e2 * w[2]) + corr * e1
+    out[2] = 0.5 * (e3 * w[0] + e0 * w[1] - e1 * w[2]) + corr * e2
+    out[3] = 0.5 * (-e2 * w[0] + e1 * w[1] + e0 * w[2]) + corr * e3
+
+
+@njit(cache=True)
+def euler_from_quaternion(q: np.ndarray, out: np.ndarray) -> None:
+    """Euler angles zyx [phi, theta, psi] of the rotation of q (Fossen 2021, eq. 2.86)."""
+    r = np.empty((3, 3))
+    rotation_from_quaternion(q, r)
+    out[0] = math.atan2(r[2, 1], r[2, 2])
+    s = -r[2, 0]
+    s = min(1.0, max(-1.0, s))
+    out[1] = math.asin(s)
+    out[2] = math.atan2(r[1, 0], r[0, 0])
+
+
+@njit(cache=True)
+def quaternion_from_euler(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
+    """Unit quaternion [eta, eps1, eps2, eps3] of Rz(psi) Ry(theta) Rx(phi)."""
+    cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
+    cp, sp = math.cos(0.5 * theta), math.sin(0.5 * theta)
+    cy, sy = math.cos(0.5 * psi), math.sin(0.5 * psi)
+    out[0] = cr * cp * cy + sr * sp * sy
+    out[1] = sr * cp * cy - cr * sp * sy
+    out[2] = cr * sp * cy + sr * cp * sy
+    out[3] = cr * cp * sy - sr * sp * cy

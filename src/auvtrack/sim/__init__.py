@@ -1,0 +1,1 @@
+"""Closed loop, integrators, engine and labelled results."""

@@ -1,0 +1,341 @@
+"""The simulation engine: wires a vehicle, its inputs and environment to an integrator and
+returns one labelled :class:`~auvtrack.sim.result.SimulationResult`.
+
+This module is the open-loop plant (paper eqs. (1)-(2) with a given thrust wrench); the
+closed loops of the controllers reuse the same right-hand side kernels.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numba import njit
+
+from auvtrack.dynamics import model as mdl
+from auvtrack.dynamics.environment import Current, Wrench, current_at
+from auvtrack.dynamics.kinematics import euler_from_quaternion, quaternion_from_euler
+from auvtrack.dynamics.schedules import PackedSchedule, schedule_value
+from auvtrack.dynamics.vehicle import Vehicle
+from auvtrack.errors import ConfigError
+from auvtrack.sim.integrators import (
+    OK,
+    RK4,
+    SINGULAR_ATTITUDE,
+    STATUS,
+    Integrator,
+    ScipyReference,
+    rk4_run,
+    solve_ivp_run,
+)
+from auvtrack.sim.result import DIMS, Channel, SimulationResult
+
+#: Default margin to theta = +-90 deg within which Euler-angle kinematics stop the run [rad].
+PITCH_MARGIN = math.radians(5.0)
+
+#: Accuracy verified by the test suite for each integrator at its default settings.
+VERIFIED_ACCURACY = {
+    "rk4": (
+        "RK4 at dt = 0.01 s against solve_ivp DOP853 (rtol = atol = 1e-10) on a 60 s open-loop "
+        "manoeuvre of the RexROV with time-varying parameters: position error < 1e-6 m, "
+        "observed order 4 (tests/sim/test_integrators.py)"
+    ),
+    "solve_ivp": "reference: local error controlled by rtol/atol as stated",
+}
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Initial pose eta_n = [x, y, z, phi, theta, psi] (NED [m], [rad]) and velocity
+    nu_b = [u, v, w, p, q, r] relative to the water (body frame [m/s], [rad/s])."""
+
+    eta: tuple[float, ...] = (0.0,) * 6
+    nu: tuple[float, ...] = (0.0,) * 6
+
+
+@njit(cache=True)
+def _open_loop_rhs_euler(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> bool:
+    vs, ts, cs, cgrid, cvals, ws_p, ws_t, ws_c, ws_vc, _ = ctx
+    schedule_value(t, side, ts[0], ts[1], ts[2], ts[3], ts[4], ts[5], ts[6], ws_t)
+    schedule_value(t, side, cs[0], cs[1], cs[2], cs[3], cs[4], cs[5], cs[6], ws_c)
+    current_at(t, cgrid, cvals, ws_vc)
+    return mdl.plant_rhs_euler(t, side, x, ws_t, ws_c, ws_vc, vs, ws_p, out)
+
+
+@njit(cache=True)
+def _open_loop_rhs_quat(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> bool:
+    vs, ts, cs, cgrid, cvals, ws_p, ws_t, ws_c, ws_vc, _ = ctx
+    schedule_value(t, side, ts[0], ts[1], ts[2], ts[3], ts[4], ts[5], ts[6], ws_t)
+    schedule_value(t, side, cs[0], cs[1], cs[2], cs[3], cs[4], cs[5], cs[6], ws_c)
+    current_at(t, cgrid, cvals, ws_vc)
+    return mdl.plant_rhs_quaternion(t, side, x, ws_t, ws_c, ws_vc, vs, ws_p, out)
+
+
+@njit(cache=True)
+def _check_euler(x: np.ndarray, ctx: Any) -> int:
+    if abs(math.cos(x[4])) < ctx[9][0]:
+        return SINGULAR_ATTITUDE
+    return OK
+
+
+@njit(cache=True)
+def _check_none(x: np.ndarray, ctx: Any) -> int:
+    return OK
+
+
+def _as_wrench(value: Wrench | tuple[float, ...] | list[float] | np.ndarray | None) -> Wrench:
+    if value is None:
+        return Wrench()
+    if isinstance(value, Wrench):
+        return value
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (6,):
+        raise ConfigError("a wrench must have 6 components [N, N m]", value=value)
+    return Wrench(base=tuple(float(a) for a in arr))  # type: ignore[arg-type]
+
+
+def simulate(
+    vehicle: Vehicle,
+    *,
+    duration: float,
+    initial_state: InitialState | None = None,
+    thrust: Wrench | tuple[float, ...] | np.ndarray | None = None,
+    cable: Wrench | tuple[float, ...] | np.ndarray | None = None,
+    current: Current | None = None,
+    integrator: Integrator | None = None,
+    log_interval: float = 0.1,
+    attitude: Literal["euler", "quaternion"] = "euler",
+    pitch_margin: float = PITCH_MARGIN,
+    seed: int = 0,
+    scenario: dict[str, Any] | None = None,
+    t0: float = 0.0,
+) -> SimulationResult:
+    """Simulate the vehicle (paper eqs. (1)-(2)) under a given thrust wrench.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Description with its parameter variations. Random variations and the random
+        current are re-seeded from ``seed``, so a run depends only on its inputs and seed.
+    duration : float
+        Simulated time [s], > 0.
+    initial_state : InitialState, optional
+        Defaults to rest at the origin.
+    thrust, cable : Wrench or (6,) array, optional
+        Thrust wrench tau_t(t) and cable wrench tau_c(t), body frame [N, N m].
+    current : Current, optional
+        Ocean current (NED).
+    integrator : RK4 or ScipyReference, optional
+        Defaults to ``RK4(dt=0.01)``.
+    log_interval : float
+        Logging interval [s]; for RK4 a whole multiple of its step.
+    attitude : {"euler", "quaternion"}
+        Attitude representation of the plant state. With Euler angles the run stops with
+        status ``failed`` when |theta| comes within ``pitch_margin`` [rad] of 90 deg.
+    seed : int
+    scenario : dict, optional
+        Provenance recorded in the result.
+
+    Returns
+    -------
+    SimulationResult
+        Channels ``eta_n``, ``nu_b``, ``tau_t_b``, ``tau_c_b``, ``vc_n``, ``mass``, ``r_g_b``,
+        ``r_b_b`` (and ``q_nb`` with quaternions); status and message say whether and why
+        the run stopped early.
+    """
+    if not duration > 0.0 or not math.isfinite(duration):
+        raise ConfigError("must be a finite number > 0", key="duration", value=duration)
+    if not log_interval > 0.0:
+        raise ConfigError("must be > 0", key="log_interval", value=log_interval)
+    if attitude not in ("euler", "quaternion"):
+        raise ConfigError("allowed: 'euler', 'quaternion'", key="attitude", value=attitude)
+    integ: Integrator = integrator if integrator is not None else RK4()
+    init = initial_state or InitialState()
+    eta0 = np.asarray(init.eta, dtype=float)
+    nu0 = np.asarray(init.nu, dtype=float)
+    if eta0.shape != (6,) or nu0.shape != (6,):
+        raise ConfigError("eta and nu must have 6 components", key="initial_state")
+    cos_limit = math.sin(pitch_margin)
+    if attitude == "euler" and abs(math.cos(eta0[4])) < cos_limit:
+        raise ConfigError(
+            f"initial pitch within {math.degrees(pitch_margin):g} deg of +-90 deg, where the "
+            "Euler-angle kinematics are singular; use attitude='quaternion'",
+            key="initial_state.eta[4]", value=eta0[4],
+        )
+
+    ss = np.random.SeedSequence(seed)
+    v_seed, c_seed, t_seed, k_seed = (int(s.generate_state(1)[0]) for s in ss.spawn(4))
+    if vehicle.variations:
+        vehicle = vehicle.with_variations(seed=v_seed)
+    thrust_w, cable_w = _as_wrench(thrust), _as_wrench(cable)
+    t_sched = thrust_w.packed(t_seed)
+    c_sched = cable_w.packed(k_seed)
+    t_end = t0 + duration
+    cur = current or Current()
+    ctable = cur.table(t0, t_end, c_seed)
+
+    breaks = np.unique(
+        np.concatenate([vehicle.breakpoints(), t_sched.breakpoints(), c_sched.breakpoints()])
+    )
+    breaks = breaks[(breaks > t0) & (breaks < t_end)]
+    ctx = (
+        vehicle.schedule.arrays,
+        t_sched.arrays,
+        c_sched.arrays,
+        ctable.grid,
+        ctable.values,
+        np.empty(mdl.N_P),
+        np.empty(6),
+        np.empty(6),
+        np.empty(3),
+        np.array([cos_limit]),
+    )
+    if attitude == "euler":
+        x0 = np.concatenate([eta0, nu0])
+        rhs, check = _open_loop_rhs_euler, _check_euler
+    else:
+        q0 = np.empty(4)
+        quaternion_from_euler(eta0[3], eta0[4], eta0[5], q0)
+        x0 = np.concatenate([eta0[:3], q0, nu0])
+        rhs, check = _open_loop_rhs_quat, _check_none
+
+    wall0 = _time.perf_counter()
+    solver: dict[str, Any] = {"name": integ.name, "description": integ.describe()}
+    if isinstance(integ, RK4):
+        dt = integ.dt
+        n_steps = int(round(duration / dt))
+        if n_steps < 1 or abs(n_steps * dt - duration) > 1e-9 * max(1.0, duration):
+            raise ConfigError(
+                f"duration must be a whole number of RK4 steps of {dt:g} s",
+                key="duration", value=duration,
+            )
+        log_every = int(round(log_interval / dt))
+        if log_every < 1 or abs(log_every * dt - log_interval) > 1e-9:
+            raise ConfigError(
+                f"log_interval must be a whole multiple of the RK4 step {dt:g} s",
+                key="log_interval", value=log_interval,
+            )
+        n_log_max = n_steps // log_every + 2
+        t_log = np.empty(n_log_max)
+        x_log = np.empty((n_log_max, x0.shape[0]))
+        status, n_log, t_stop, bad, substeps = rk4_run(
+            rhs, check, x0, t0, dt, n_steps, breaks, log_every, ctx, t_log, x_log
+        )
+        t_log, x_log = t_log[:n_log], x_log[:n_log]
+        solver.update(step=dt, steps=int(substeps), nfev=4 * int(substeps))
+    elif isinstance(integ, ScipyReference):
+        n_log = int(math.floor(duration / log_interval + 1e-9)) + 1
+        t_eval = t0 + log_interval * np.arange(n_log)
+        if t_eval[-1] < t_end - 1e-12:
+            t_eval = np.append(t_eval, t_end)
+        out = solve_ivp_run(rhs, check, x0, t0, t_end, breaks, t_eval, ctx, integ)
+        status, t_stop, bad = out.status, out.t_stop, out.bad_index
+        keep = np.all(np.isfinite(out.x), axis=1)
+        t_log, x_log = out.t[keep], out.x[keep]
+        solver.update(rtol=integ.rtol, atol=integ.atol, method=integ.method, nfev=out.nfev,
+                      njev=out.njev, nlu=out.nlu)
+        if status == OK and attitude == "euler":
+            bad_pitch = np.flatnonzero(np.abs(np.cos(x_log[:, 4])) < cos_limit)
+            if bad_pitch.size:
+                status, t_stop = SINGULAR_ATTITUDE, float(t_log[bad_pitch[0]])
+                t_log, x_log = t_log[: bad_pitch[0] + 1], x_log[: bad_pitch[0] + 1]
+    else:  # pragma: no cover - typed
+        raise ConfigError("unknown integrator", key="integrator", value=integ)
+    solver["wall_time_s"] = _time.perf_counter() - wall0
+    solver["breakpoints"] = int(breaks.shape[0])
+    solver["verified_accuracy"] = VERIFIED_ACCURACY[integ.name]
+
+    state_names = _state_names(attitude)
+    message = _status_message(status, t_stop, bad, state_names, pitch_margin)
+    channels = _channels(vehicle, t_sched, c_sched, ctable, t_log, x_log, attitude)
+    return SimulationResult(
+        time=t_log,
+        channels=channels,
+        status=STATUS[status],
+        message=message,
+        scenario=scenario
+        or {
+            "vehicle": vehicle.name,
+            "vehicle_file": vehicle.source_file,
+            "variations": [v.model_dump(mode="json") for v in vehicle.variations],
+            "thrust": thrust_w.model_dump(mode="json"),
+            "cable": cable_w.model_dump(mode="json"),
+            "current": cur.model_dump(mode="json"),
+            "initial_state": {"eta": list(init.eta), "nu": list(init.nu)},
+            "duration": duration,
+            "attitude": attitude,
+        },
+        seed=seed,
+        solver=solver,
+    )
+
+
+def _state_names(attitude: str) -> list[str]:
+    if attitude == "euler":
+        return [f"eta_n.{c}" for c in DIMS["pose"]] + [f"nu_b.{c}" for c in DIMS["twist"]]
+    return (
+        [f"p_n.{c}" for c in DIMS["xyz"]]
+        + [f"q_nb.{c}" for c in DIMS["quat"]]
+        + [f"nu_b.{c}" for c in DIMS["twist"]]
+    )
+
+
+def _status_message(status: int, t_stop: float, bad: int, names: list[str], margin: float) -> str:
+    if status == OK:
+        return ""
+    if status == SINGULAR_ATTITUDE:
+        return (
+            f"pitch came within {math.degrees(margin):g} deg of +-90 deg at t = {t_stop:.6g} s, "
+            "where Euler-angle kinematics are singular (use attitude='quaternion')"
+        )
+    if bad >= 0:
+        return f"non-finite state '{names[bad]}' at t = {t_stop:.6g} s"
+    if STATUS[status] == "diverged":
+        return f"integration diverged at t = {t_stop:.6g} s"
+    return f"the model could not be evaluated at t = {t_stop:.6g} s (mass matrix not positive definite)"
+
+
+def _channels(
+    vehicle: Vehicle,
+    t_sched: PackedSchedule,
+    c_sched: PackedSchedule,
+    ctable: Any,
+    t_log: np.ndarray,
+    x_log: np.ndarray,
+    attitude: str,
+) -> dict[str, Channel]:
+    n = t_log.shape[0]
+    if attitude == "euler":
+        eta = x_log[:, :6]
+        nu = x_log[:, 6:12]
+    else:
+        eta = np.empty((n, 6))
+        eta[:, :3] = x_log[:, :3]
+        for i in range(n):
+            euler_from_quaternion(x_log[i, 3:7], eta[i, 3:6])
+        nu = x_log[:, 7:13]
+    tau_t = np.array([t_sched.value(t) for t in t_log]).reshape(n, 6)
+    tau_c = np.array([c_sched.value(t) for t in t_log]).reshape(n, 6)
+    vc = np.array([ctable.at(t) for t in t_log]).reshape(n, 3)
+    ps = np.array([vehicle.parameters(t) for t in t_log]).reshape(n, mdl.N_P)
+    mass = ps[:, mdl.P_M]
+    r_g = ps[:, mdl.P_H : mdl.P_H + 3] / mass[:, None]
+    r_b = ps[:, mdl.P_BR : mdl.P_BR + 3] / ps[:, mdl.P_B][:, None]
+    ch = {
+        "eta_n": Channel(eta.copy(), "m,m,m,rad,rad,rad", ("pose",),
+                         "pose in NED: position and Euler angles zyx"),
+        "nu_b": Channel(nu.copy(), "m/s,m/s,m/s,rad/s,rad/s,rad/s", ("twist",),
+                        "body-frame velocity relative to the water"),
+        "tau_t_b": Channel(tau_t, "N,N,N,N m,N m,N m", ("wrench",), "thrust wrench, body frame"),
+        "tau_c_b": Channel(tau_c, "N,N,N,N m,N m,N m", ("wrench",), "cable wrench, body frame"),
+        "vc_n": Channel(vc, "m/s", ("xyz",), "ocean current velocity in NED"),
+        "mass": Channel(mass.copy(), "kg", (), "vehicle mass (with samples taken aboard)"),
+        "r_g_b": Channel(r_g, "m", ("xyz",), "centre of gravity, body frame"),
+        "r_b_b": Channel(r_b, "m", ("xyz",), "centre of buoyancy, body frame"),
+    }
+    if attitude == "quaternion":
+        ch["q_nb"] = Channel(x_log[:, 3:7].copy(), "1", ("quat",), "unit quaternion body to NED")
+    return ch

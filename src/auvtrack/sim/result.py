@@ -1,0 +1,167 @@
+"""The labelled result of a run: named channels with units, status, provenance and solver
+statistics; converts to ``xarray.Dataset`` and saves to / loads from netCDF.
+
+A result file is written to a temporary name and renamed when complete, so a file with the
+final name is always whole. Its ``status`` attribute says whether the run completed; a
+failed or diverged run is saved with that status and the reason in ``message``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+#: Component labels of the standard dimensions.
+DIMS: dict[str, list[str]] = {
+    "pose": ["x", "y", "z", "phi", "theta", "psi"],
+    "twist": ["u", "v", "w", "p", "q", "r"],
+    "wrench": ["X", "Y", "Z", "K", "M", "N"],
+    "xyz": ["x", "y", "z"],
+    "quat": ["eta", "eps1", "eps2", "eps3"],
+}
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One result channel.
+
+    Attributes
+    ----------
+    data : (n_time, ...) float
+    units : str
+        Unit of the channel, or one unit per component separated by commas.
+    dims : tuple of str
+        Dimension names after ``time`` (each a key of :data:`DIMS` or a custom one).
+    description : str
+    """
+
+    data: np.ndarray
+    units: str
+    dims: tuple[str, ...] = ()
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """What a run returns.
+
+    Attributes
+    ----------
+    time : (n,) float
+        Logged instants [s].
+    channels : dict[str, Channel]
+    status : str
+        ``completed``, ``diverged`` or ``failed``.
+    message : str
+        Why a run did not complete (empty when it did).
+    scenario : dict
+        The resolved description of the run (vehicle, inputs, variations, ...).
+    seed : int
+    solver : dict
+        Integrator name and settings, step counts and evaluations, wall time, and the
+        accuracy verified for that integrator.
+    """
+
+    time: np.ndarray
+    channels: dict[str, Channel]
+    status: str
+    message: str
+    scenario: dict[str, Any]
+    seed: int
+    solver: dict[str, Any]
+    coords: dict[str, list[str]] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "completed"
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.channels[name].data
+
+    def to_xarray(self) -> xr.Dataset:
+        """A self-describing dataset: one variable per channel, units and descriptions as
+        attributes, component labels as coordinates, provenance in the global attributes."""
+        coords: dict[str, Any] = {"time": ("time", self.time, {"units": "s"})}
+        for name, labels in {**DIMS, **self.coords}.items():
+            if any(name in ch.dims for ch in self.channels.values()):
+                coords[name] = (name, labels)
+        data_vars = {
+            name: (("time", *ch.dims), ch.data, {"units": ch.units, "description": ch.description})
+            for name, ch in self.channels.items()
+        }
+        from auvtrack import __version__
+
+        attrs = {
+            "title": "auvtrack simulation result",
+            "status": self.status,
+            "message": self.message,
+            "seed": int(self.seed),
+            "scenario": json.dumps(self.scenario, sort_keys=True, default=_jsonable),
+            "solver": json.dumps(self.solver, sort_keys=True, default=_jsonable),
+            "integrator": str(self.solver.get("description", "")),
+            "auvtrack_version": __version__,
+        }
+        return xr.Dataset(data_vars=data_vars, coords=coords, attrs=attrs)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the result to a netCDF file, atomically (temporary name, then rename)."""
+        target = Path(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_name(f".{target.name}.partial")
+        try:
+            self.to_xarray().to_netcdf(tmp, engine="netcdf4")
+            os.replace(tmp, target)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+        return target
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    if hasattr(obj, "model_dump"):
+        return obj.model_dump(mode="json")
+    return str(obj)
+
+
+def from_xarray(ds: xr.Dataset) -> SimulationResult:
+    """Rebuild a :class:`SimulationResult` from its dataset."""
+    channels = {}
+    custom: dict[str, list[str]] = {}
+    for name, var in ds.data_vars.items():
+        dims = tuple(str(d) for d in var.dims[1:])
+        for d in dims:
+            if d not in DIMS:
+                custom[d] = [str(v) for v in ds[d].values]
+        channels[str(name)] = Channel(
+            data=np.asarray(var.values),
+            units=str(var.attrs.get("units", "")),
+            dims=dims,
+            description=str(var.attrs.get("description", "")),
+        )
+    return SimulationResult(
+        time=np.asarray(ds["time"].values, dtype=float),
+        channels=channels,
+        status=str(ds.attrs["status"]),
+        message=str(ds.attrs.get("message", "")),
+        scenario=json.loads(ds.attrs.get("scenario", "{}")),
+        seed=int(ds.attrs.get("seed", 0)),
+        solver=json.loads(ds.attrs.get("solver", "{}")),
+        coords=custom,
+    )
+
+
+def load_result(path: str | Path) -> SimulationResult:
+    """Load a result saved by :meth:`SimulationResult.save`."""
+    with xr.open_dataset(path, engine="netcdf4") as ds:
+        ds.load()
+        return from_xarray(ds)
