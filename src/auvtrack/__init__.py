@@ -5,8 +5,18 @@ this package provides the 6-DOF time-varying Fossen plant it controls, parameter
 schedules, a verified simulation core and labelled results.
 """
 
-from auvtrack.errors import ConfigError, SimulationError
-
 __version__ = "0.1.0"
 
-__all__ = ["ConfigError", "SimulationError", "__version__"]
+from auvtrack.dynamics.vehicle import load_vehicle
+from auvtrack.errors import ConfigError, SimulationError
+from auvtrack.sim.engine import simulate
+from auvtrack.sim.result import load_result
+
+__all__ = [
+    "ConfigError",
+    "SimulationError",
+    "__version__",
+    "load_result",
+    "load_vehicle",
+    "simulate",
+]

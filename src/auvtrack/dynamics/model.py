@@ -312,8 +312,7 @@ def plant_rhs_euler(
     out : (12,) float
         Receives x'.
     """
-    schedule_value(t, side, sched[0], sched[1], sched[2], sched[3], sched[4], sched[5],
-                   sched[6], p)
+    schedule_value(t, side, sched[0], sched[1], sched[2], sched[3], sched[4], sched[5], sched[6], p)
     r = np.empty((3, 3))
     rotation_nb(x[3], x[4], x[5], r)
     tm = np.empty((3, 3))
@@ -350,8 +349,7 @@ def plant_rhs_quaternion(
 ) -> bool:
     """x' for x = [p_n (3), q (4), v (6)]: eq. (1) with unit-quaternion kinematics
     (Fossen 2021, eq. 2.89), no singularity. Arguments as :func:`plant_rhs_euler`."""
-    schedule_value(t, side, sched[0], sched[1], sched[2], sched[3], sched[4], sched[5],
-                   sched[6], p)
+    schedule_value(t, side, sched[0], sched[1], sched[2], sched[3], sched[4], sched[5], sched[6], p)
     r = np.empty((3, 3))
     rotation_from_quaternion(x[3:7], r)
     for i in range(3):

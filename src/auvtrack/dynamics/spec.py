@@ -39,9 +39,7 @@ def _check_spd(matrix: np.ndarray, what: str, *, strict: bool = True) -> None:
         )
     eig = np.linalg.eigvalsh(0.5 * (matrix + matrix.T))
     if strict and eig.min() <= 0.0:
-        raise ValueError(
-            f"{what} must be positive definite (smallest eigenvalue {eig.min():.6g})"
-        )
+        raise ValueError(f"{what} must be positive definite (smallest eigenvalue {eig.min():.6g})")
     if not strict and eig.min() < -1e-12 * scale:
         raise ValueError(
             f"{what} must be positive semi-definite (smallest eigenvalue {eig.min():.6g})"

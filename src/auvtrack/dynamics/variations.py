@@ -268,9 +268,7 @@ def _point_mass_delta(m: float, r: np.ndarray) -> np.ndarray:
     return d
 
 
-def _moving_mass_parts(
-    m: float, r0: np.ndarray, a: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def _moving_mass_parts(m: float, r0: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For a mass m moving from r0 to r0 + a f: packed change = lin * f + quad * f^2."""
     s0, sa = _skew(r0), _skew(a)
     lin = np.zeros(mdl.N_P)
@@ -376,12 +374,24 @@ def _sines_terms(
                     const += c * math.cos(dp)
                 else:
                     terms.append(
-                        Term(SIN, t_on, t_off, float(dw), float(dp + math.pi / 2),
-                             delta=_sparse(quad * c))
+                        Term(
+                            SIN,
+                            t_on,
+                            t_off,
+                            float(dw),
+                            float(dp + math.pi / 2),
+                            delta=_sparse(quad * c),
+                        )
                     )
                 terms.append(
-                    Term(SIN, t_on, t_off, float(omegas[k] + omegas[l]),
-                         float(phases[k] + phases[l] + math.pi / 2), delta=_sparse(-quad * c))
+                    Term(
+                        SIN,
+                        t_on,
+                        t_off,
+                        float(omegas[k] + omegas[l]),
+                        float(phases[k] + phases[l] + math.pi / 2),
+                        delta=_sparse(-quad * c),
+                    )
                 )
         if const != 0.0:
             terms.append(Term(CONST, t_on, t_off, delta=_sparse(quad * const)))
@@ -407,8 +417,8 @@ def schedule_terms(
     rng: np.random.Generator,
 ) -> list[Term]:
     """Terms of one schedule on ``target`` (a vehicle parameter group or a plain vector)."""
-    zero = np.zeros(np.shape(np.asarray(sched.delta if sched.delta is not None
-                                        else sched.deltas[0], dtype=float)))  # type: ignore[index]
+    first = sched.delta if sched.delta is not None else (sched.deltas or [0.0])[0]
+    zero = np.zeros_like(np.asarray(first, dtype=float))
     if sched.kind in ("jumps", "random_jumps", "constant"):
         if sched.kind == "constant":
             times = [sched.start if sched.start is not None else -INF]
@@ -420,9 +430,9 @@ def schedule_terms(
         else:
             assert sched.start is not None and sched.stop is not None
             assert sched.interval is not None
-            t_k, levels = random_jump_levels(rng, sched.start, sched.stop, sched.interval)
+            t_jump, levels = random_jump_levels(rng, sched.start, sched.stop, sched.interval)
             delta = np.asarray(sched.delta, dtype=float)
-            times = [*t_k.tolist(), sched.stop]
+            times = [*t_jump.tolist(), sched.stop]
             offsets = [lv * delta for lv in levels] + [zero]
         terms = []
         prev = zero
@@ -458,8 +468,13 @@ def _sloshing_terms(ev: Sloshing) -> list[Term]:
     lin, quad = _moving_mass_parts(ev.mass, np.asarray(ev.position, dtype=float), a)
     omega = 2 * math.pi * ev.frequency_hz
     return _sines_terms(
-        lin, quad, np.array([omega]), np.array([0.0]), np.array([1.0]),
-        ev.start, ev.effective_stop,
+        lin,
+        quad,
+        np.array([omega]),
+        np.array([0.0]),
+        np.array([1.0]),
+        ev.start,
+        ev.effective_stop,
     )
 
 

@@ -250,5 +250,9 @@ def load_vehicle(name_or_path: str | Path) -> Vehicle:
         message names the file, the key, the value and what is allowed.
     """
     spec, path = load_vehicle_spec(name_or_path)
-    p0 = pack_spec(spec)
-    return Vehicle(spec=spec, schedule=pack(p0, []), source_file=path)
+    return vehicle_from_spec(spec, source_file=path)
+
+
+def vehicle_from_spec(spec: VehicleSpec, source_file: str | None = None) -> Vehicle:
+    """A vehicle with constant parameters from a validated spec (e.g. built in code)."""
+    return Vehicle(spec=spec, schedule=pack(pack_spec(spec), []), source_file=source_file)

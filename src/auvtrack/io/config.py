@@ -85,7 +85,9 @@ def validate(model: type[M], data: Any, *, file: str | Path | None = None) -> M:
     except ValidationError as exc:
         errors = exc.errors(include_url=False)
         first = errors[0]
-        loc = tuple(p for p in first["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        loc = tuple(
+            p for p in first["loc"] if not (isinstance(p, str) and p.startswith("function-"))
+        )
         key = _dotted(loc) or None
         kind = first["type"]
         if kind == "extra_forbidden":

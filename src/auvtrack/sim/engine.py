@@ -13,12 +13,11 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from numba import njit
 
 from auvtrack.dynamics import model as mdl
-from auvtrack.dynamics.environment import Current, Wrench, current_at
+from auvtrack.dynamics.environment import Current, Wrench
 from auvtrack.dynamics.kinematics import euler_from_quaternion, quaternion_from_euler
-from auvtrack.dynamics.schedules import PackedSchedule, schedule_value
+from auvtrack.dynamics.schedules import PackedSchedule
 from auvtrack.dynamics.vehicle import Vehicle
 from auvtrack.errors import ConfigError
 from auvtrack.sim.integrators import (
@@ -31,6 +30,7 @@ from auvtrack.sim.integrators import (
     rk4_run,
     solve_ivp_run,
 )
+from auvtrack.sim.loop import EULER, QUATERNION, make_context
 from auvtrack.sim.result import DIMS, Channel, SimulationResult
 
 #: Default margin to theta = +-90 deg within which Euler-angle kinematics stop the run [rad].
@@ -40,8 +40,9 @@ PITCH_MARGIN = math.radians(5.0)
 VERIFIED_ACCURACY = {
     "rk4": (
         "RK4 at dt = 0.01 s against solve_ivp DOP853 (rtol = atol = 1e-10) on a 60 s open-loop "
-        "manoeuvre of the RexROV with time-varying parameters: position error < 1e-6 m, "
-        "observed order 4 (tests/sim/test_integrators.py)"
+        "RexROV manoeuvre with time-varying parameters: position and attitude error < 1e-6 "
+        "(measured 1.1e-7 m); observed order 3 with quadratic drag (C^1 right-hand side), 4 "
+        "without (tests/sim/test_integrators.py, docs/numerics.md)"
     ),
     "solve_ivp": "reference: local error controlled by rtol/atol as stated",
 }
@@ -54,36 +55,6 @@ class InitialState:
 
     eta: tuple[float, ...] = (0.0,) * 6
     nu: tuple[float, ...] = (0.0,) * 6
-
-
-@njit(cache=True)
-def _open_loop_rhs_euler(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> bool:
-    vs, ts, cs, cgrid, cvals, ws_p, ws_t, ws_c, ws_vc, _ = ctx
-    schedule_value(t, side, ts[0], ts[1], ts[2], ts[3], ts[4], ts[5], ts[6], ws_t)
-    schedule_value(t, side, cs[0], cs[1], cs[2], cs[3], cs[4], cs[5], cs[6], ws_c)
-    current_at(t, cgrid, cvals, ws_vc)
-    return mdl.plant_rhs_euler(t, side, x, ws_t, ws_c, ws_vc, vs, ws_p, out)
-
-
-@njit(cache=True)
-def _open_loop_rhs_quat(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> bool:
-    vs, ts, cs, cgrid, cvals, ws_p, ws_t, ws_c, ws_vc, _ = ctx
-    schedule_value(t, side, ts[0], ts[1], ts[2], ts[3], ts[4], ts[5], ts[6], ws_t)
-    schedule_value(t, side, cs[0], cs[1], cs[2], cs[3], cs[4], cs[5], cs[6], ws_c)
-    current_at(t, cgrid, cvals, ws_vc)
-    return mdl.plant_rhs_quaternion(t, side, x, ws_t, ws_c, ws_vc, vs, ws_p, out)
-
-
-@njit(cache=True)
-def _check_euler(x: np.ndarray, ctx: Any) -> int:
-    if abs(math.cos(x[4])) < ctx[9][0]:
-        return SINGULAR_ATTITUDE
-    return OK
-
-
-@njit(cache=True)
-def _check_none(x: np.ndarray, ctx: Any) -> int:
-    return OK
 
 
 def _as_wrench(value: Wrench | tuple[float, ...] | list[float] | np.ndarray | None) -> Wrench:
@@ -163,7 +134,8 @@ def simulate(
         raise ConfigError(
             f"initial pitch within {math.degrees(pitch_margin):g} deg of +-90 deg, where the "
             "Euler-angle kinematics are singular; use attitude='quaternion'",
-            key="initial_state.eta[4]", value=eta0[4],
+            key="initial_state.eta[4]",
+            value=eta0[4],
         )
 
     ss = np.random.SeedSequence(seed)
@@ -181,62 +153,65 @@ def simulate(
         np.concatenate([vehicle.breakpoints(), t_sched.breakpoints(), c_sched.breakpoints()])
     )
     breaks = breaks[(breaks > t0) & (breaks < t_end)]
-    ctx = (
-        vehicle.schedule.arrays,
-        t_sched.arrays,
-        c_sched.arrays,
+    ctx = make_context(
+        EULER if attitude == "euler" else QUATERNION,
+        vehicle.schedule,
+        t_sched,
+        c_sched,
         ctable.grid,
         ctable.values,
-        np.empty(mdl.N_P),
-        np.empty(6),
-        np.empty(6),
-        np.empty(3),
-        np.array([cos_limit]),
+        cos_limit,
     )
     if attitude == "euler":
         x0 = np.concatenate([eta0, nu0])
-        rhs, check = _open_loop_rhs_euler, _check_euler
     else:
         q0 = np.empty(4)
         quaternion_from_euler(eta0[3], eta0[4], eta0[5], q0)
         x0 = np.concatenate([eta0[:3], q0, nu0])
-        rhs, check = _open_loop_rhs_quat, _check_none
 
     wall0 = _time.perf_counter()
     solver: dict[str, Any] = {"name": integ.name, "description": integ.describe()}
     if isinstance(integ, RK4):
         dt = integ.dt
-        n_steps = int(round(duration / dt))
+        n_steps = round(duration / dt)
         if n_steps < 1 or abs(n_steps * dt - duration) > 1e-9 * max(1.0, duration):
             raise ConfigError(
                 f"duration must be a whole number of RK4 steps of {dt:g} s",
-                key="duration", value=duration,
+                key="duration",
+                value=duration,
             )
-        log_every = int(round(log_interval / dt))
+        log_every = round(log_interval / dt)
         if log_every < 1 or abs(log_every * dt - log_interval) > 1e-9:
             raise ConfigError(
                 f"log_interval must be a whole multiple of the RK4 step {dt:g} s",
-                key="log_interval", value=log_interval,
+                key="log_interval",
+                value=log_interval,
             )
         n_log_max = n_steps // log_every + 2
         t_log = np.empty(n_log_max)
         x_log = np.empty((n_log_max, x0.shape[0]))
         status, n_log, t_stop, bad, substeps = rk4_run(
-            rhs, check, x0, t0, dt, n_steps, breaks, log_every, ctx, t_log, x_log
+            x0, t0, dt, n_steps, breaks, log_every, ctx, t_log, x_log
         )
         t_log, x_log = t_log[:n_log], x_log[:n_log]
         solver.update(step=dt, steps=int(substeps), nfev=4 * int(substeps))
     elif isinstance(integ, ScipyReference):
-        n_log = int(math.floor(duration / log_interval + 1e-9)) + 1
+        n_log = math.floor(duration / log_interval + 1e-9) + 1
         t_eval = t0 + log_interval * np.arange(n_log)
         if t_eval[-1] < t_end - 1e-12:
             t_eval = np.append(t_eval, t_end)
-        out = solve_ivp_run(rhs, check, x0, t0, t_end, breaks, t_eval, ctx, integ)
+        out = solve_ivp_run(x0, t0, t_end, breaks, t_eval, ctx, integ)
         status, t_stop, bad = out.status, out.t_stop, out.bad_index
         keep = np.all(np.isfinite(out.x), axis=1)
         t_log, x_log = out.t[keep], out.x[keep]
-        solver.update(rtol=integ.rtol, atol=integ.atol, method=integ.method, nfev=out.nfev,
-                      njev=out.njev, nlu=out.nlu)
+        solver.update(
+            rtol=integ.rtol,
+            atol=integ.atol,
+            method=integ.method,
+            nfev=out.nfev,
+            njev=out.njev,
+            nlu=out.nlu,
+        )
         if status == OK and attitude == "euler":
             bad_pitch = np.flatnonzero(np.abs(np.cos(x_log[:, 4])) < cos_limit)
             if bad_pitch.size:
@@ -295,7 +270,10 @@ def _status_message(status: int, t_stop: float, bad: int, names: list[str], marg
         return f"non-finite state '{names[bad]}' at t = {t_stop:.6g} s"
     if STATUS[status] == "diverged":
         return f"integration diverged at t = {t_stop:.6g} s"
-    return f"the model could not be evaluated at t = {t_stop:.6g} s (mass matrix not positive definite)"
+    return (
+        f"the model could not be evaluated at t = {t_stop:.6g} s "
+        "(mass matrix not positive definite)"
+    )
 
 
 def _channels(
@@ -325,10 +303,15 @@ def _channels(
     r_g = ps[:, mdl.P_H : mdl.P_H + 3] / mass[:, None]
     r_b = ps[:, mdl.P_BR : mdl.P_BR + 3] / ps[:, mdl.P_B][:, None]
     ch = {
-        "eta_n": Channel(eta.copy(), "m,m,m,rad,rad,rad", ("pose",),
-                         "pose in NED: position and Euler angles zyx"),
-        "nu_b": Channel(nu.copy(), "m/s,m/s,m/s,rad/s,rad/s,rad/s", ("twist",),
-                        "body-frame velocity relative to the water"),
+        "eta_n": Channel(
+            eta.copy(), "m,m,m,rad,rad,rad", ("pose",), "pose in NED: position and Euler angles zyx"
+        ),
+        "nu_b": Channel(
+            nu.copy(),
+            "m/s,m/s,m/s,rad/s,rad/s,rad/s",
+            ("twist",),
+            "body-frame velocity relative to the water",
+        ),
         "tau_t_b": Channel(tau_t, "N,N,N,N m,N m,N m", ("wrench",), "thrust wrench, body frame"),
         "tau_c_b": Channel(tau_c, "N,N,N,N m,N m,N m", ("wrench",), "cable wrench, body frame"),
         "vc_n": Channel(vc, "m/s", ("xyz",), "ocean current velocity in NED"),

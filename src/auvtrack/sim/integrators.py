@@ -1,8 +1,8 @@
 """Integrators: a compiled fixed-step classical Runge-Kutta 4 and an adapter to
 ``scipy.integrate.solve_ivp`` for reference solutions.
 
-Both integrate the same right-hand side, a numba-compiled function
-``rhs(t, side, x, ctx, out) -> bool`` (False: the model cannot be evaluated, e.g. M(t) not
+Both integrate the same right-hand side, :func:`auvtrack.sim.loop.system_rhs`
+``(t, side, x, ctx, out) -> bool`` (False: the model cannot be evaluated, e.g. M(t) not
 positive definite). ``side`` is an instant inside the segment being integrated: parameter
 jumps are only at breakpoints, each integrator stops exactly at every breakpoint and
 restarts, and within a segment every evaluation uses the same side of each jump.
@@ -12,8 +12,8 @@ Status codes returned by the kernels (see :data:`STATUS`).
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -21,10 +21,14 @@ import numpy as np
 from numba import njit
 from scipy.integrate import solve_ivp
 
-OK = 0
-NONFINITE = 1
-MODEL_FAILED = 2
-SINGULAR_ATTITUDE = 3
+from auvtrack.sim.loop import (
+    MODEL_FAILED,
+    NONFINITE,
+    OK,
+    SINGULAR_ATTITUDE,
+    system_check,
+    system_rhs,
+)
 
 STATUS = {
     OK: "completed",
@@ -82,24 +86,30 @@ def _finite_index(x: np.ndarray) -> int:
 
 @njit(cache=True)
 def _rk4_step(
-    rhs: Any, t: float, h: float, side: float, x: np.ndarray, ctx: Any, k: np.ndarray,
-    xt: np.ndarray, out: np.ndarray,
+    t: float,
+    h: float,
+    side: float,
+    x: np.ndarray,
+    ctx: Any,
+    k: np.ndarray,
+    xt: np.ndarray,
+    out: np.ndarray,
 ) -> bool:
     """One RK4 step from (t, x) of size h into ``out``; k (4, n) and xt (n,) are workspace."""
     n = x.shape[0]
-    if not rhs(t, side, x, ctx, k[0]):
+    if not system_rhs(t, side, x, ctx, k[0]):
         return False
     for i in range(n):
         xt[i] = x[i] + 0.5 * h * k[0, i]
-    if not rhs(t + 0.5 * h, side, xt, ctx, k[1]):
+    if not system_rhs(t + 0.5 * h, side, xt, ctx, k[1]):
         return False
     for i in range(n):
         xt[i] = x[i] + 0.5 * h * k[1, i]
-    if not rhs(t + 0.5 * h, side, xt, ctx, k[2]):
+    if not system_rhs(t + 0.5 * h, side, xt, ctx, k[2]):
         return False
     for i in range(n):
         xt[i] = x[i] + h * k[2, i]
-    if not rhs(t + h, side, xt, ctx, k[3]):
+    if not system_rhs(t + h, side, xt, ctx, k[3]):
         return False
     for i in range(n):
         out[i] = x[i] + h / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
@@ -108,8 +118,6 @@ def _rk4_step(
 
 @njit(cache=True)
 def rk4_run(
-    rhs: Any,
-    check: Any,
     x0: np.ndarray,
     t0: float,
     dt: float,
@@ -123,7 +131,7 @@ def rk4_run(
     """Integrate on the grid t0 + k dt (k = 0..n_steps), splitting a grid step at every
     breakpoint strictly inside it; log x at every ``log_every``-th grid point and at the end.
 
-    ``check(x, ctx) -> int`` is called after every step (0 = fine, otherwise a status).
+    :func:`~auvtrack.sim.loop.system_check` is called after every step.
 
     Returns
     -------
@@ -154,7 +162,7 @@ def rk4_run(
             h = t_end - t
             if h > 0.0:
                 side = t + 0.5 * h
-                ok = _rk4_step(rhs, t, h, side, x, ctx, k, xt, xn)
+                ok = _rk4_step(t, h, side, x, ctx, k, xt, xn)
                 substeps += 1
                 if not ok:
                     return MODEL_FAILED, n_log, t, -1, substeps
@@ -163,7 +171,7 @@ def rk4_run(
                     return NONFINITE, n_log, t_end, bad, substeps
                 for i in range(n):
                     x[i] = xn[i]
-                st = check(x, ctx)
+                st = system_check(x, ctx)
                 if st != OK:
                     return st, n_log, t_end, -1, substeps
             t = t_end
@@ -195,8 +203,6 @@ class ScipyOutcome:
 
 
 def solve_ivp_run(
-    rhs: Callable[..., bool],
-    check: Callable[[np.ndarray, Any], int],
     x0: np.ndarray,
     t0: float,
     t_end: float,
@@ -217,37 +223,44 @@ def solve_ivp_run(
     nfev = njev = nlu = 0
     out = np.empty(n)
     failed: list[int] = []
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
+    for a, b in itertools.pairwise(edges):
         side = 0.5 * (a + b)
 
         def fun(t: float, y: np.ndarray, side: float = side) -> np.ndarray:
-            if not rhs(t, side, y, ctx, out):
+            if not system_rhs(t, side, y, ctx, out):
                 failed.append(1)
                 return np.full(n, np.nan)
             return out.copy()
 
         sol = solve_ivp(
-            fun, (a, b), x, method=method.method, rtol=method.rtol, atol=method.atol,
-            max_step=method.max_step, dense_output=True,
+            fun,
+            (a, b),
+            x,
+            method=method.method,
+            rtol=method.rtol,
+            atol=method.atol,
+            max_step=method.max_step,
+            dense_output=True,
         )
         nfev += sol.nfev
         njev += sol.njev
         nlu += sol.nlu
         mask = (t_eval >= a) & ((t_eval < b) | ((b == t_end) & (t_eval <= b)))
         if failed:
-            return ScipyOutcome(MODEL_FAILED, t_eval, xs, a, -1, nfev, njev, nlu,
-                                "model could not be evaluated")
+            return ScipyOutcome(
+                MODEL_FAILED, t_eval, xs, a, -1, nfev, njev, nlu, "model could not be evaluated"
+            )
         if sol.status != 0:
-            return ScipyOutcome(NONFINITE, t_eval, xs, float(sol.t[-1]), -1, nfev, njev,
-                                nlu, sol.message)
+            return ScipyOutcome(
+                NONFINITE, t_eval, xs, float(sol.t[-1]), -1, nfev, njev, nlu, sol.message
+            )
         if np.any(mask):
             xs[mask] = sol.sol(t_eval[mask]).T
         x = sol.y[:, -1].copy()
         bad = int(np.argmax(~np.isfinite(x))) if not np.all(np.isfinite(x)) else -1
         if bad >= 0:
-            return ScipyOutcome(NONFINITE, t_eval, xs, b, bad, nfev, njev, nlu,
-                                "non-finite state")
-        st = check(x, ctx)
+            return ScipyOutcome(NONFINITE, t_eval, xs, b, bad, nfev, njev, nlu, "non-finite state")
+        st = system_check(x, ctx)
         if st != OK:
             return ScipyOutcome(st, t_eval, xs, b, -1, nfev, njev, nlu, "check failed")
     return ScipyOutcome(OK, t_eval, xs, t_end, -1, nfev, njev, nlu, "")

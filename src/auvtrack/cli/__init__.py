@@ -1,0 +1,1 @@
+"""The ``auvtrack`` command: a thin shell over the library."""

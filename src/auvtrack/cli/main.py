@@ -1,0 +1,174 @@
+"""``auvtrack``: list vehicles, run open-loop simulations.
+
+The command only loads configuration, calls the library and writes results with a
+manifest; exit codes signal failure (1: the run failed or diverged, 2: bad input).
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+import sys
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from auvtrack import __version__
+from auvtrack.errors import ConfigError
+
+app = typer.Typer(
+    name="auvtrack",
+    help="Adaptive path tracking of underwater vehicles with time-varying dynamics.",
+    no_args_is_help=True,
+    add_completion=False,
+)
+console = Console()
+err_console = Console(stderr=True)
+
+
+def _fail(exc: Exception, code: int = 2) -> None:
+    err_console.print(f"[bold red]error:[/] {exc}")
+    raise typer.Exit(code)
+
+
+@app.command()
+def vehicles() -> None:
+    """List the shipped vehicles with their mass, volume and thruster count."""
+    from auvtrack.dynamics.vehicle import load_vehicle, shipped_vehicles
+
+    table = Table(title="Shipped vehicles")
+    for col in ("name", "mass [kg]", "volume [m^3]", "buoyancy - weight [N]", "thrusters"):
+        table.add_column(col)
+    for name in shipped_vehicles():
+        v = load_vehicle(name)
+        s = v.structure(0.0)
+        table.add_row(
+            name,
+            f"{s.mass:.2f}",
+            f"{v.spec.hydrostatics.displaced_volume:.5g}",
+            f"{s.buoyancy - s.weight:+.1f}",
+            str(v.n_thrusters),
+        )
+    console.print(table)
+
+
+def _vector(text: str, n: int, what: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise ConfigError(f"must be {n} comma-separated numbers", key=what, value=text) from None
+    if len(vals) != n or not all(np.isfinite(vals)):
+        raise ConfigError(f"must be {n} comma-separated finite numbers", key=what, value=text)
+    return vals
+
+
+def _git_hash() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            cwd=Path(__file__).resolve().parent,
+            check=False,
+        )
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+@app.command()
+def simulate(
+    vehicle: Annotated[str, typer.Argument(help="shipped vehicle name or .toml path")] = "rexrov",
+    duration: Annotated[float, typer.Option(help="simulated time [s]")] = 60.0,
+    thrust: Annotated[
+        str, typer.Option(help="constant thrust wrench X,Y,Z,K,M,N [N, N m], body frame")
+    ] = "0,0,0,0,0,0",
+    eta0: Annotated[str, typer.Option(help="initial pose x,y,z,phi,theta,psi [m, rad]")] = (
+        "0,0,0,0,0,0"
+    ),
+    sample: Annotated[
+        list[str] | None,
+        typer.Option(help="sample pickup TIME,MASS,X,Y,Z [s, kg, m]; repeatable"),
+    ] = None,
+    dt: Annotated[float, typer.Option(help="RK4 step [s]")] = 0.01,
+    seed: Annotated[int, typer.Option(help="seed of every random input")] = 0,
+    output: Annotated[Path, typer.Option("-o", "--output", help="output directory")] = Path(
+        "runs/simulate"
+    ),
+) -> None:
+    """Open-loop simulation of a vehicle under a constant thrust wrench, with optional
+    sample pickups; writes result.nc and manifest.json into the output directory."""
+    from auvtrack.dynamics.variations import SamplePickup
+    from auvtrack.dynamics.vehicle import load_vehicle
+    from auvtrack.sim.engine import InitialState
+    from auvtrack.sim.engine import simulate as run_sim
+    from auvtrack.sim.integrators import RK4
+
+    try:
+        v = load_vehicle(vehicle)
+        events = []
+        for s in sample or []:
+            t, m, x, y, z = _vector(s, 5, "--sample")
+            events.append(SamplePickup(time=t, mass=m, position=(x, y, z)))
+        if events:
+            v = v.with_variations(*events)
+        init = InitialState(eta=_vector(eta0, 6, "--eta0"))
+        tau = _vector(thrust, 6, "--thrust")
+        result = run_sim(
+            v,
+            duration=duration,
+            initial_state=init,
+            thrust=tau,
+            integrator=RK4(dt=dt),
+            seed=seed,
+        )
+    except ConfigError as exc:
+        _fail(exc)
+        return
+    output.mkdir(parents=True, exist_ok=True)
+    manifest = {
+        "command": "simulate",
+        "argv": sys.argv,
+        "status": result.status,
+        "message": result.message,
+        "seed": seed,
+        "scenario": result.scenario,
+        "solver": result.solver,
+        "auvtrack_version": __version__,
+        "git": _git_hash(),
+        "python": platform.python_version(),
+        "created": datetime.now(UTC).isoformat(),
+    }
+    (output / "manifest.json").write_text(json.dumps(manifest, indent=2, default=str))
+    name = "result.nc" if result.ok else f"result-{result.status}.nc"
+    path = result.save(output / name)
+    if not result.ok:
+        err_console.print(f"[bold red]{result.status}:[/] {result.message}")
+        err_console.print(f"partial result kept as {path}")
+        raise typer.Exit(1)
+    eta = result["eta_n"][-1]
+    console.print(
+        f"[green]completed[/] {duration:g} s of {v.name} in {result.solver['wall_time_s']:.3f} s "
+        f"({result.solver['description']})"
+    )
+    console.print(
+        f"final pose x={eta[0]:.3f} y={eta[1]:.3f} z={eta[2]:.3f} m, "
+        f"phi={np.degrees(eta[3]):.2f} theta={np.degrees(eta[4]):.2f} "
+        f"psi={np.degrees(eta[5]):.2f} deg"
+    )
+    console.print(f"wrote {path} and {output / 'manifest.json'}")
+
+
+def main() -> None:  # pragma: no cover - entry point
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
