@@ -12,11 +12,12 @@ import subprocess
 import sys
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from auvtrack import __version__
@@ -33,7 +34,7 @@ err_console = Console(stderr=True)
 
 
 def _fail(exc: Exception, code: int = 2) -> None:
-    err_console.print(f"[bold red]error:[/] {exc}")
+    err_console.print(f"[bold red]error:[/] {escape(str(exc))}")
     raise typer.Exit(code)
 
 
@@ -44,7 +45,7 @@ def vehicles() -> None:
 
     table = Table(title="Shipped vehicles")
     for col in ("name", "mass [kg]", "volume [m^3]", "buoyancy - weight [N]", "thrusters"):
-        table.add_column(col)
+        table.add_column(escape(col))
     for name in shipped_vehicles():
         v = load_vehicle(name)
         s = v.structure(0.0)
@@ -132,9 +133,25 @@ def simulate(
     except ConfigError as exc:
         _fail(exc)
         return
+    _write_run(result, output, "simulate", seed)
+    eta = result["eta_n"][-1]
+    console.print(
+        f"[green]completed[/] {duration:g} s of {v.name} in {result.solver['wall_time_s']:.3f} s "
+        f"({result.solver['description']})"
+    )
+    console.print(
+        f"final pose x={eta[0]:.3f} y={eta[1]:.3f} z={eta[2]:.3f} m, "
+        f"phi={np.degrees(eta[3]):.2f} theta={np.degrees(eta[4]):.2f} "
+        f"psi={np.degrees(eta[5]):.2f} deg"
+    )
+
+
+def _write_run(result: Any, output: Path, command: str, seed: int) -> Path:
+    """Write result and manifest; a failed run keeps a result named after its status and
+    exits 1, so no file that looks finished is left."""
     output.mkdir(parents=True, exist_ok=True)
     manifest = {
-        "command": "simulate",
+        "command": command,
         "argv": sys.argv,
         "status": result.status,
         "message": result.message,
@@ -148,22 +165,62 @@ def simulate(
     }
     (output / "manifest.json").write_text(json.dumps(manifest, indent=2, default=str))
     name = "result.nc" if result.ok else f"result-{result.status}.nc"
-    path = result.save(output / name)
+    path: Path = result.save(output / name)
     if not result.ok:
-        err_console.print(f"[bold red]{result.status}:[/] {result.message}")
-        err_console.print(f"partial result kept as {path}")
+        err_console.print(f"[bold red]{result.status}:[/] {escape(result.message)}")
+        err_console.print(f"partial result kept as {escape(str(path))}")
         raise typer.Exit(1)
-    eta = result["eta_n"][-1]
+    console.print(f"wrote {escape(str(path))} and {escape(str(output / 'manifest.json'))}")
+    return path
+
+
+@app.command()
+def track(
+    vehicle: Annotated[str, typer.Argument(help="shipped vehicle name or .toml path")] = "rexrov",
+    mission: Annotated[str, typer.Option(help="shipped mission name or .toml path")] = ("sampling"),
+    dt: Annotated[float, typer.Option(help="RK4 step [s]")] = 0.005,
+    seed: Annotated[int, typer.Option(help="seed of every random input")] = 0,
+    output: Annotated[Path, typer.Option("-o", "--output", help="output directory")] = Path(
+        "runs/track"
+    ),
+) -> None:
+    """Closed-loop path tracking with the paper's speed-gradient adaptive law and its
+    Section 7 gains, all controller matrices zero at the start, ideal actuators (the
+    thruster chain is not modelled yet); prints the tracking errors around each event."""
+    from auvtrack.control.speed_gradient import SpeedGradient
+    from auvtrack.dynamics.vehicle import load_vehicle
+    from auvtrack.guidance import load_mission
+    from auvtrack.sim.engine import simulate as run_sim
+    from auvtrack.sim.integrators import RK4
+
+    try:
+        v = load_vehicle(vehicle)
+        m = load_mission(mission)
+        result = run_sim(v, m, SpeedGradient(), integrator=RK4(dt=dt), seed=seed)
+    except ConfigError as exc:
+        _fail(exc)
+        return
+    _write_run(result, output, "track", seed)
+    e = result["eta_err"]
+    t = result.time
+    table = Table(title=f"{v.name} on mission {m.name}: speed-gradient law, paper gains")
+    for col in ("window", "max |position error| [m]", "max |attitude error| [deg]"):
+        table.add_column(escape(col))
+    windows = [("whole mission", t[0], t[-1])]
+    for ev in m.events:
+        windows.append((f"{ev.kind} at {ev.time:g} s (+30 s)", ev.time, ev.time + 30.0))
+    for label, a, b in windows:
+        sel = (t >= a) & (t <= b)
+        if not np.any(sel):
+            continue
+        pos = float(np.linalg.norm(e[sel, :3], axis=1).max())
+        ang = float(np.degrees(np.abs(e[sel, 3:]).max()))
+        table.add_row(escape(label), f"{pos:.4f}", f"{ang:.4f}")
+    console.print(table)
     console.print(
-        f"[green]completed[/] {duration:g} s of {v.name} in {result.solver['wall_time_s']:.3f} s "
-        f"({result.solver['description']})"
+        f"simulated {t[-1] - t[0]:.1f} s in {result.solver['wall_time_s']:.2f} s; "
+        f"{escape(result.solver['description'])}"
     )
-    console.print(
-        f"final pose x={eta[0]:.3f} y={eta[1]:.3f} z={eta[2]:.3f} m, "
-        f"phi={np.degrees(eta[3]):.2f} theta={np.degrees(eta[4]):.2f} "
-        f"psi={np.degrees(eta[5]):.2f} deg"
-    )
-    console.print(f"wrote {path} and {output / 'manifest.json'}")
 
 
 def main() -> None:  # pragma: no cover - entry point

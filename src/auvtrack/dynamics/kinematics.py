@@ -22,10 +22,7 @@ PI = math.pi
 @njit(cache=True)
 def wrap_angle(a: float) -> float:
     """Wrap an angle to (-pi, pi] [rad]."""
-    w = math.fmod(a + PI, 2.0 * PI)
-    if w <= 0.0:
-        w += 2.0 * PI
-    return w - PI
+    return a - 2.0 * PI * math.ceil((a - PI) / (2.0 * PI))
 
 
 @njit(cache=True)

@@ -14,9 +14,20 @@ from typing import Any, Literal
 
 import numpy as np
 
+from auvtrack.control.speed_gradient import (
+    GROUP_NAMES,
+    SpeedGradient,
+    errors_at,
+    ideal_matrices,
+    speed_gradient,
+)
 from auvtrack.dynamics import model as mdl
 from auvtrack.dynamics.environment import Current, Wrench
-from auvtrack.dynamics.kinematics import euler_from_quaternion, quaternion_from_euler
+from auvtrack.dynamics.kinematics import (
+    euler_from_quaternion,
+    jacobian_inv,
+    quaternion_from_euler,
+)
 from auvtrack.dynamics.schedules import PackedSchedule
 from auvtrack.dynamics.vehicle import Vehicle
 from auvtrack.errors import ConfigError
@@ -30,7 +41,14 @@ from auvtrack.sim.integrators import (
     rk4_run,
     solve_ivp_run,
 )
-from auvtrack.sim.loop import EULER, QUATERNION, make_context
+from auvtrack.sim.loop import (
+    EULER,
+    OPEN_LOOP,
+    QUATERNION,
+    SPEED_GRADIENT,
+    U_OFFSET,
+    make_context,
+)
 from auvtrack.sim.result import DIMS, Channel, SimulationResult
 
 #: Default margin to theta = +-90 deg within which Euler-angle kinematics stop the run [rad].
@@ -45,6 +63,12 @@ VERIFIED_ACCURACY = {
         "without (tests/sim/test_integrators.py, docs/numerics.md)"
     ),
     "solve_ivp": "reference: local error controlled by rtol/atol as stated",
+    "rk4+speed_gradient": (
+        "closed loop (speed-gradient law, paper gains, ideal actuators), RK4 at dt = 0.005 s "
+        "against solve_ivp DOP853 (rtol = atol = 1e-10) over 40 s of the sampling mission "
+        "through a sample pickup: position and attitude error < 1e-6 (measured 8e-11 m, "
+        "8e-10 rad) (tests/control/test_closed_loop.py)"
+    ),
 }
 
 
@@ -70,8 +94,10 @@ def _as_wrench(value: Wrench | tuple[float, ...] | list[float] | np.ndarray | No
 
 def simulate(
     vehicle: Vehicle,
+    mission: Any = None,
+    controller: SpeedGradient | None = None,
     *,
-    duration: float,
+    duration: float | None = None,
     initial_state: InitialState | None = None,
     thrust: Wrench | tuple[float, ...] | np.ndarray | None = None,
     cable: Wrench | tuple[float, ...] | np.ndarray | None = None,
@@ -91,8 +117,15 @@ def simulate(
     vehicle : Vehicle
         Description with its parameter variations. Random variations and the random
         current are re-seeded from ``seed``, so a run depends only on its inputs and seed.
-    duration : float
-        Simulated time [s], > 0.
+    mission : Mission or Reference, optional
+        The reference path eta_r(t) for a controller. A Mission's events (sample pickups,
+        sloshing) are added to the vehicle's variations.
+    controller : SpeedGradient, optional
+        Closed loop with this controller (then ``mission`` is required and ``thrust``
+        must not be given); open loop under ``thrust`` otherwise. Actuators are ideal:
+        the vehicle receives the controller's tau_t.
+    duration : float, optional
+        Simulated time [s], > 0; defaults to the mission's duration.
     initial_state : InitialState, optional
         Defaults to rest at the origin.
     thrust, cable : Wrench or (6,) array, optional
@@ -117,6 +150,33 @@ def simulate(
         ``r_b_b`` (and ``q_nb`` with quaternions); status and message say whether and why
         the run stopped early.
     """
+    reference = None
+    if mission is not None:
+        reference = getattr(mission, "reference", mission)
+        if not hasattr(reference, "arrays"):
+            raise ConfigError("must be a Mission or a Reference", key="mission", value=mission)
+        if hasattr(mission, "variations") and callable(mission.variations):
+            vehicle = vehicle.with_variations(*mission.variations())
+        if duration is None:
+            duration = float(reference.t_end) - t0
+    if controller is not None:
+        if reference is None:
+            raise ConfigError("a controller needs a mission (reference path)", key="mission")
+        if thrust is not None:
+            raise ConfigError(
+                "give either a controller or an open-loop thrust, not both",
+                key="thrust",
+                value=thrust,
+            )
+        if attitude != "euler":
+            raise ConfigError(
+                "the controllers use Euler angles (eq. (9)-(10)); quaternion "
+                "attitude is for open-loop runs",
+                key="attitude",
+                value=attitude,
+            )
+    if duration is None:
+        raise ConfigError("required for an open-loop run", key="duration")
     if not duration > 0.0 or not math.isfinite(duration):
         raise ConfigError("must be a finite number > 0", key="duration", value=duration)
     if not log_interval > 0.0:
@@ -124,6 +184,12 @@ def simulate(
     if attitude not in ("euler", "quaternion"):
         raise ConfigError("allowed: 'euler', 'quaternion'", key="attitude", value=attitude)
     integ: Integrator = integrator if integrator is not None else RK4()
+    if initial_state is None and reference is not None:
+        # start on the path, with the velocity of the path (the paper's case study)
+        eta_r, deta_r, _ = reference.evaluate(t0)
+        jinv = np.empty((6, 6))
+        jacobian_inv(eta_r, jinv)
+        initial_state = InitialState(eta=tuple(eta_r), nu=tuple(jinv @ deta_r))
     init = initial_state or InitialState()
     eta0 = np.asarray(init.eta, dtype=float)
     nu0 = np.asarray(init.nu, dtype=float)
@@ -161,8 +227,13 @@ def simulate(
         ctable.grid,
         ctable.values,
         cos_limit,
+        controller=OPEN_LOOP if controller is None else SPEED_GRADIENT,
+        reference=None if reference is None else reference.arrays,
+        gains=None if controller is None else controller.gains.arrays(),
     )
-    if attitude == "euler":
+    if controller is not None:
+        x0 = np.concatenate([eta0, nu0, controller.u0.ravel()])
+    elif attitude == "euler":
         x0 = np.concatenate([eta0, nu0])
     else:
         q0 = np.empty(4)
@@ -173,13 +244,10 @@ def simulate(
     solver: dict[str, Any] = {"name": integ.name, "description": integ.describe()}
     if isinstance(integ, RK4):
         dt = integ.dt
-        n_steps = round(duration / dt)
-        if n_steps < 1 or abs(n_steps * dt - duration) > 1e-9 * max(1.0, duration):
-            raise ConfigError(
-                f"duration must be a whole number of RK4 steps of {dt:g} s",
-                key="duration",
-                value=duration,
-            )
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ConfigError("RK4 step must be a finite number > 0", key="dt", value=dt)
+        # the last step is shortened when the duration is not a whole number of steps
+        n_steps = max(1, math.ceil(duration / dt - 1e-9))
         log_every = round(log_interval / dt)
         if log_every < 1 or abs(log_every * dt - log_interval) > 1e-9:
             raise ConfigError(
@@ -191,7 +259,7 @@ def simulate(
         t_log = np.empty(n_log_max)
         x_log = np.empty((n_log_max, x0.shape[0]))
         status, n_log, t_stop, bad, substeps = rk4_run(
-            x0, t0, dt, n_steps, breaks, log_every, ctx, t_log, x_log
+            x0, t0, dt, n_steps, t_end, breaks, log_every, ctx, t_log, x_log
         )
         t_log, x_log = t_log[:n_log], x_log[:n_log]
         solver.update(step=dt, steps=int(substeps), nfev=4 * int(substeps))
@@ -221,11 +289,22 @@ def simulate(
         raise ConfigError("unknown integrator", key="integrator", value=integ)
     solver["wall_time_s"] = _time.perf_counter() - wall0
     solver["breakpoints"] = int(breaks.shape[0])
-    solver["verified_accuracy"] = VERIFIED_ACCURACY[integ.name]
+    key = integ.name if controller is None or integ.name != "rk4" else "rk4+speed_gradient"
+    solver["verified_accuracy"] = VERIFIED_ACCURACY[key]
 
     state_names = _state_names(attitude)
+    if controller is not None:
+        state_names += [f"U{g + 1}[{i},{j}]" for g in range(17) for i in range(6) for j in range(6)]
     message = _status_message(status, t_stop, bad, state_names, pitch_margin)
     channels = _channels(vehicle, t_sched, c_sched, ctable, t_log, x_log, attitude)
+    coords: dict[str, list[str]] = {}
+    if controller is not None and reference is not None:
+        channels.update(closed_loop_channels(vehicle, reference, controller, t_log, x_log))
+        coords = {
+            "group": list(GROUP_NAMES),
+            "row": [str(i) for i in range(6)],
+            "col": [str(i) for i in range(6)],
+        }
     return SimulationResult(
         time=t_log,
         channels=channels,
@@ -242,9 +321,12 @@ def simulate(
             "initial_state": {"eta": list(init.eta), "nu": list(init.nu)},
             "duration": duration,
             "attitude": attitude,
+            "mission": None if mission is None else getattr(mission, "name", "reference"),
+            "controller": None if controller is None else controller.describe(),
         },
         seed=seed,
         solver=solver,
+        coords=coords,
     )
 
 
@@ -295,7 +377,7 @@ def _channels(
         for i in range(n):
             euler_from_quaternion(x_log[i, 3:7], eta[i, 3:6])
         nu = x_log[:, 7:13]
-    tau_t = np.array([t_sched.value(t) for t in t_log]).reshape(n, 6)
+    tau_t = np.array([t_sched.value(t) for t in t_log]).reshape(n, 6)  # open loop
     tau_c = np.array([c_sched.value(t) for t in t_log]).reshape(n, 6)
     vc = np.array([ctable.at(t) for t in t_log]).reshape(n, 3)
     ps = np.array([vehicle.parameters(t) for t in t_log]).reshape(n, mdl.N_P)
@@ -322,3 +404,75 @@ def _channels(
     if attitude == "quaternion":
         ch["q_nb"] = Channel(x_log[:, 3:7].copy(), "1", ("quat",), "unit quaternion body to NED")
     return ch
+
+
+def closed_loop_channels(
+    vehicle: Vehicle,
+    reference: Any,
+    controller: SpeedGradient,
+    t_log: np.ndarray,
+    x_log: np.ndarray,
+) -> dict[str, Channel]:
+    """Tracking errors, control, adaptive matrices and the Lyapunov monitors at the log
+    times, recomputed from the logged state with the controller's own kernels.
+
+    Q is the cost (8), V the Lyapunov function (14) with the ideal matrices U_k* of the
+    derivation note taken from the plant, and ``u_error`` is ||U_k - U_k*||_F per group.
+    """
+    n = t_log.shape[0]
+    kp, kv, gam, adapt, sigma = controller.gains.arrays()
+    gam_inv = np.linalg.inv(gam)
+    eta_r = np.empty((n, 6))
+    e_eta = np.empty((n, 6))
+    v_err = np.empty((n, 6))
+    tau = np.empty((n, 6))
+    q = np.empty(n)
+    v_lyap = np.empty(n)
+    u_err = np.empty((n, 17))
+    tau_k = np.empty(6)
+    ud = np.empty(17 * 36)
+    for i in range(n):
+        t = float(t_log[i])
+        ref = reference.derivatives(t)
+        eta, nu, u = x_log[i, :6], x_log[i, 6:12], x_log[i, U_OFFSET:]
+        err = errors_at(eta, nu, ref, kp)
+        speed_gradient(
+            eta, nu, ref, np.ascontiguousarray(u), kp, kv, gam, adapt, sigma, np.zeros(6), tau_k, ud
+        )
+        s = vehicle.structure(t)
+        eta_r[i] = ref[0]
+        e_eta[i] = err["e_eta"]
+        v_err[i] = err["v_err"]
+        tau[i] = tau_k
+        q[i] = 0.5 * err["e_eta"] @ err["e_eta"] + 0.5 * err["v_err"] @ s.M @ err["v_err"]
+        du = u.reshape(17, 6, 6) - ideal_matrices(s)
+        u_err[i] = np.sqrt(np.einsum("kij,kij->k", du, du))
+        v_lyap[i] = q[i] + 0.5 * np.einsum("kji,kjl,kli->", du, gam_inv, du)
+    pose_units = "m,m,m,rad,rad,rad"
+    return {
+        "eta_r_n": Channel(eta_r, pose_units, ("pose",), "reference pose eta_r"),
+        "eta_err": Channel(
+            e_eta, pose_units, ("pose",), "tracking error eta~ = eta - eta_r (yaw wrapped), eq. (9)"
+        ),
+        "nu_err": Channel(
+            v_err,
+            "m/s,m/s,m/s,rad/s,rad/s,rad/s",
+            ("twist",),
+            "velocity error v~ = v - J^-1 (eta_r' - K_p eta~), eq. (10)",
+        ),
+        "tau_t_b": Channel(
+            tau,
+            "N,N,N,N m,N m,N m",
+            ("wrench",),
+            "controller wrench tau_t, eq. (11), applied by ideal actuators",
+        ),
+        "U": Channel(
+            x_log[:, U_OFFSET:].reshape(n, 17, 6, 6).copy(),
+            "SI",
+            ("group", "row", "col"),
+            "controller matrices U_1..U_17, eq. (12)",
+        ),
+        "Q": Channel(q, "J", (), "cost Q, eq. (8)"),
+        "V": Channel(v_lyap, "J", (), "Lyapunov function V, eq. (14), U_k* from the plant"),
+        "u_error": Channel(u_err, "SI", ("group",), "||U_k - U_k*||_F per group"),
+    }

@@ -122,14 +122,16 @@ def rk4_run(
     t0: float,
     dt: float,
     n_steps: int,
+    t_final: float,
     breaks: np.ndarray,
     log_every: int,
     ctx: Any,
     t_log: np.ndarray,
     x_log: np.ndarray,
 ) -> tuple[int, int, float, int, int]:
-    """Integrate on the grid t0 + k dt (k = 0..n_steps), splitting a grid step at every
-    breakpoint strictly inside it; log x at every ``log_every``-th grid point and at the end.
+    """Integrate on the grid t0 + k dt (k = 0..n_steps, the last point moved to t_final),
+    splitting a grid step at every breakpoint strictly inside it; log x at every
+    ``log_every``-th grid point and at the end.
 
     :func:`~auvtrack.sim.loop.system_check` is called after every step.
 
@@ -155,6 +157,8 @@ def rk4_run(
     t = t0
     for step in range(n_steps):
         t_next = t0 + (step + 1) * dt
+        if step == n_steps - 1:
+            t_next = t_final
         while True:
             t_end = t_next
             if b < nb and breaks[b] < t_next - 1e-12 * max(1.0, abs(t_next)):

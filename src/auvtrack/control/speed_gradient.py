@@ -1,0 +1,345 @@
+"""The speed-gradient adaptive controller of paper Section 3, eqs. (9)-(12), with the signs
+of ``shared/design/controller-derivation.md``.
+
+Errors (9)-(10):  eta~ = eta - eta_r (yaw wrapped to (-pi, pi]),
+                  v_virt = J^-1(eta) (eta_r' - K_p eta~),   v~ = v - v_virt.
+Control (11):     tau_t = sum_k U_k phi_k - K_v v~ - J^T eta~ with the 17 regressors
+                  phi_i = v_i v (i = 1..6), phi_7 = v, phi_{7+i} = |v_i| v, phi_14 = g1,
+                  phi_15 = g2, phi_16 = d, phi_17 = -v~ (derivation note),
+                  d = v_virt' = -J^-1 J' J^-1 (eta_r' - K_p eta~) + J^-1 (eta_r'' - K_p eta~'),
+                  from the measured eta, v and the reference (no measured acceleration).
+Adaptation (12):  U_k' = -Gamma_k (v~ phi_k^T + sigma_k U_k), sigma_k = 0 (the paper) unless
+                  leakage is asked for; groups can be frozen (adaptation off).
+
+The ideal matrices of the Lyapunov analysis (derivation note; the paper's (16)-(22) with
+its sign and factor errors corrected): U_i* = C_i, U_7* = D_l, U_{7+i}* = D_qi,
+U_14* = -B1, U_15* = -B2, U_16* = M, U_17* = M'/2. They are never used by the law.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numba import njit
+from pydantic import Field, field_validator, model_validator
+
+from auvtrack.dynamics.kinematics import jacobian, jacobian_dot, jacobian_inv, wrap_angle
+from auvtrack.dynamics.vehicle import Structure
+from auvtrack.io.config import Frozen, check_finite
+
+N_U = 17
+
+#: Names of the 17 groups U_1..U_17 (paper eq. (11)).
+GROUP_NAMES = (
+    [f"C{i + 1}" for i in range(6)]
+    + ["Dl"]
+    + [f"Dq{i + 1}" for i in range(6)]
+    + ["B1", "B2", "M", "Mdot"]
+)
+
+Mat = float | list[float] | list[list[float]]
+
+
+def _matrix(value: Mat, what: str, *, definite: bool) -> np.ndarray:
+    check_finite(value, what)
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0:
+        a = a * np.eye(6)
+    elif a.shape == (6,):
+        a = np.diag(a)
+    elif a.shape != (6, 6):
+        raise ValueError(f"{what} must be a scalar, 6 numbers (diagonal) or 6x6, got {a.shape}")
+    if np.max(np.abs(a - a.T)) > 1e-12 * max(1.0, np.max(np.abs(a))):
+        raise ValueError(f"{what} must be symmetric")
+    lam = np.linalg.eigvalsh(a)
+    if definite and lam.min() <= 0.0:
+        raise ValueError(f"{what} must be positive definite (smallest eigenvalue {lam.min():g})")
+    if not definite and lam.min() < -1e-12 * max(1.0, np.abs(lam).max()):
+        raise ValueError(
+            f"{what} must be positive semi-definite (smallest eigenvalue {lam.min():g})"
+        )
+    return a
+
+
+class SpeedGradientGains(Frozen):
+    """Gains of the speed-gradient law (paper eqs. (10)-(12)).
+
+    Attributes
+    ----------
+    K_p : scalar, 6 or 6x6
+        Position error gain, symmetric positive semi-definite [1/s].
+    K_v : scalar, 6 or 6x6
+        Velocity error gain, symmetric positive semi-definite [N s/m, N m s/rad].
+    gamma : list of 17 (scalar, 6 or 6x6)
+        Adaptation gains Gamma_1..Gamma_17, symmetric positive definite.
+    adapt : list of 17 bool
+        Adaptation on/off per group (off: U_k stays at its initial value).
+    leakage : list of 17 float
+        sigma-modification sigma_k >= 0 (0: the paper's law).
+    """
+
+    K_p: Mat
+    K_v: Mat
+    gamma: Sequence[Mat] = Field(min_length=N_U, max_length=N_U)
+    adapt: list[bool] = Field(default_factory=lambda: [True] * N_U, min_length=N_U, max_length=N_U)
+    leakage: list[float] = Field(
+        default_factory=lambda: [0.0] * N_U, min_length=N_U, max_length=N_U
+    )
+
+    @field_validator("K_p", "K_v")
+    @classmethod
+    def _psd(cls, v: Mat) -> Mat:
+        _matrix(v, "gain", definite=False)
+        return v
+
+    @field_validator("gamma")
+    @classmethod
+    def _pd(cls, v: Sequence[Mat]) -> Sequence[Mat]:
+        for k, g in enumerate(v):
+            _matrix(g, f"gamma[{k}] (Gamma_{k + 1})", definite=True)
+        return v
+
+    @field_validator("leakage")
+    @classmethod
+    def _leak(cls, v: list[float]) -> list[float]:
+        if any(not (s >= 0.0 and math.isfinite(s)) for s in v):
+            raise ValueError("every leakage sigma_k must be a finite number >= 0")
+        return v
+
+    @model_validator(mode="after")
+    def _done(self) -> SpeedGradientGains:
+        return self
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(K_p (6,6), K_v (6,6), Gamma (17,6,6), adapt (17,) as 0/1, sigma (17,))."""
+        kp = _matrix(self.K_p, "K_p", definite=False)
+        kv = _matrix(self.K_v, "K_v", definite=False)
+        gam = np.stack([_matrix(g, "gamma", definite=True) for g in self.gamma])
+        return (
+            np.ascontiguousarray(kp),
+            np.ascontiguousarray(kv),
+            np.ascontiguousarray(gam),
+            np.array([1.0 if a else 0.0 for a in self.adapt]),
+            np.asarray(self.leakage, dtype=float),
+        )
+
+
+def paper_gains() -> SpeedGradientGains:
+    """The tuning of the paper's case study (Section 7)."""
+    return SpeedGradientGains(
+        K_p=[1.0, 1.0, 1.0, 3.0, 3.0, 1.0],
+        K_v=[5e4, 5e4, 7.5e4, 5e4, 1e5, 2.5e4],
+        gamma=[*([4.0] * 13), 200.0, 200.0, 40.0, 0.16],
+    )
+
+
+@njit(cache=True)
+def tracking_errors(
+    eta: np.ndarray,
+    v: np.ndarray,
+    ref: np.ndarray,
+    kp: np.ndarray,
+    vc_b: np.ndarray,
+    e_eta: np.ndarray,
+    v_virt: np.ndarray,
+    v_err: np.ndarray,
+    d: np.ndarray,
+    jm: np.ndarray,
+) -> None:
+    """eta~, v_virt, v~ (eqs. (9)-(10)), d = v_virt' and J(eta) into the output arrays.
+
+    Parameters
+    ----------
+    eta, v : (6,)
+        Measured pose (NED, Euler zyx) and body velocity relative to the water.
+    ref : (>= 3, 6)
+        Rows eta_r, eta_r', eta_r''.
+    kp : (6, 6)
+    vc_b : (6,)
+        Body-frame current known to the controller (zeros: unknown); it enters only through
+        eta' = J (v + v_c) in d.
+    """
+    for i in range(6):
+        e_eta[i] = eta[i] - ref[0, i]
+    e_eta[5] = wrap_angle(e_eta[5])
+    jacobian(eta, jm)
+    jinv = np.empty((6, 6))
+    jacobian_inv(eta, jinv)
+    w = ref[1] - kp @ e_eta
+    vv = jinv @ w
+    eta_dot = jm @ (v + vc_b)
+    jd = np.empty((6, 6))
+    jacobian_dot(eta, eta_dot, jd)
+    e_eta_dot = eta_dot - ref[1]
+    dd = -jinv @ (jd @ vv) + jinv @ (ref[2] - kp @ e_eta_dot)
+    for i in range(6):
+        v_virt[i] = vv[i]
+        v_err[i] = v[i] - vv[i]
+        d[i] = dd[i]
+
+
+@njit(cache=True)
+def regressors(
+    v: np.ndarray, k: np.ndarray, d: np.ndarray, v_err: np.ndarray, phi: np.ndarray
+) -> None:
+    """The 17 regressors phi_k of eq. (11) as rows of ``phi`` (17, 6); k = R_nb^T e_z."""
+    for i in range(6):
+        for j in range(6):
+            phi[i, j] = v[i] * v[j]
+            phi[7 + i, j] = abs(v[i]) * v[j]
+        phi[6, i] = v[i]
+        phi[15, i] = d[i]
+        phi[16, i] = -v_err[i]
+    for i in range(3):
+        phi[13, i] = k[i]
+        phi[13, 3 + i] = 0.0
+        phi[14, i] = 0.0
+        phi[14, 3 + i] = k[i]
+
+
+@njit(cache=True)
+def speed_gradient(
+    eta: np.ndarray,
+    v: np.ndarray,
+    ref: np.ndarray,
+    u: np.ndarray,
+    kp: np.ndarray,
+    kv: np.ndarray,
+    gamma: np.ndarray,
+    adapt: np.ndarray,
+    sigma: np.ndarray,
+    vc_b: np.ndarray,
+    tau: np.ndarray,
+    u_dot: np.ndarray,
+) -> None:
+    """tau_t (eq. (11)) and U' (eq. (12)) at one instant.
+
+    Parameters
+    ----------
+    u : (17 * 36,)
+        U_1..U_17 row-major, the adaptive state.
+    gamma : (17, 6, 6); adapt, sigma : (17,)
+    tau : (6,)
+        Receives tau_t, body frame [N, N m].
+    u_dot : (17 * 36,)
+        Receives U'.
+    """
+    e_eta = np.empty(6)
+    v_virt = np.empty(6)
+    v_err = np.empty(6)
+    d = np.empty(6)
+    jm = np.empty((6, 6))
+    tracking_errors(eta, v, ref, kp, vc_b, e_eta, v_virt, v_err, d, jm)
+    k = np.empty(3)
+    for i in range(3):
+        k[i] = jm[2, i]
+    phi = np.empty((17, 6))
+    regressors(v, k, d, v_err, phi)
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s -= kv[i, j] * v_err[j] + jm[j, i] * e_eta[j]
+        tau[i] = s
+    grad = np.empty((6, 6))
+    for g in range(17):
+        base = 36 * g
+        for i in range(6):
+            s = 0.0
+            for j in range(6):
+                s += u[base + 6 * i + j] * phi[g, j]
+            tau[i] += s
+        if adapt[g] == 0.0:
+            for i in range(36):
+                u_dot[base + i] = 0.0
+            continue
+        for i in range(6):
+            for j in range(6):
+                grad[i, j] = v_err[i] * phi[g, j] + sigma[g] * u[base + 6 * i + j]
+        for i in range(6):
+            for j in range(6):
+                s = 0.0
+                for m in range(6):
+                    s += gamma[g, i, m] * grad[m, j]
+                u_dot[base + 6 * i + j] = -s
+
+
+def ideal_matrices(s: Structure) -> np.ndarray:
+    """U_1*..U_17* (17, 6, 6) from the plant's structural matrices (derivation note)."""
+    u = np.empty((N_U, 6, 6))
+    u[0:6] = s.C
+    u[6] = s.D_l
+    u[7:13] = s.D_q
+    u[13] = -s.B1
+    u[14] = -s.B2
+    u[15] = s.M
+    u[16] = 0.5 * s.M_dot
+    return u
+
+
+def errors_at(
+    eta: np.ndarray,
+    v: np.ndarray,
+    ref: np.ndarray,
+    kp: np.ndarray,
+    vc_b: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """eta~, v_virt, v~, d and J at one instant (a convenience over the kernel)."""
+    out: dict[str, np.ndarray] = {
+        name: np.empty(6) for name in ("e_eta", "v_virt", "v_err", "d")
+    }
+    jm = np.empty((6, 6))
+    tracking_errors(
+        np.asarray(eta, dtype=float),
+        np.asarray(v, dtype=float),
+        np.asarray(ref, dtype=float),
+        np.asarray(kp, dtype=float),
+        np.zeros(6) if vc_b is None else np.asarray(vc_b, float),
+        out["e_eta"],
+        out["v_virt"],
+        out["v_err"],
+        out["d"],
+        jm,
+    )
+    out["J"] = jm
+    return out
+
+
+class SpeedGradient:
+    """The paper's adaptive path-tracking controller (Section 3), ready for
+    :func:`auvtrack.simulate`.
+
+    Parameters
+    ----------
+    gains : SpeedGradientGains, optional
+        Defaults to the paper's case-study tuning (:func:`paper_gains`).
+    u0 : (17, 6, 6) array, optional
+        Initial controller matrices U_1..U_17; zeros ("all parameters unknown at the
+        start", the paper's case study) by default.
+    """
+
+    kind = "speed_gradient"
+
+    def __init__(
+        self, gains: SpeedGradientGains | None = None, u0: np.ndarray | None = None
+    ) -> None:
+        self.gains = gains if gains is not None else paper_gains()
+        if u0 is None:
+            u = np.zeros((N_U, 6, 6))
+        else:
+            u = np.array(u0, dtype=float)
+            if u.shape != (N_U, 6, 6) or not np.all(np.isfinite(u)):
+                from auvtrack.errors import ConfigError
+
+                raise ConfigError("must be 17 finite 6x6 matrices", key="u0", value=u.shape)
+        u.flags.writeable = False
+        self.u0 = u
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "gains": self.gains.model_dump(mode="json"),
+            "u0_zero": bool(not np.any(self.u0)),
+        }
