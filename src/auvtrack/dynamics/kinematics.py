@@ -22,7 +22,13 @@ PI = math.pi
 @njit(cache=True)
 def wrap_angle(a: float) -> float:
     """Wrap an angle to (-pi, pi] [rad]."""
-    return a - 2.0 * PI * math.ceil((a - PI) / (2.0 * PI))
+    w = a - 2.0 * PI * math.ceil((a - PI) / (2.0 * PI))
+    # rounding of the quotient can leave w one period off near odd multiples of pi
+    if w > PI:
+        w -= 2.0 * PI
+    elif w <= -PI:
+        w += 2.0 * PI
+    return w
 
 
 @njit(cache=True)

@@ -104,15 +104,23 @@ class Hydrostatics(Frozen):
     gravity: float = Field(default=9.81, gt=0.0)
     r_b: Vec3 = (0.0, 0.0, 0.0)
 
+    @field_validator("volume", "buoyancy", "fluid_density", "gravity")
+    @classmethod
+    def _finite_scalar(cls, v: float | None) -> float | None:
+        if v is not None:
+            check_finite(v, "the value")
+        return v
+
+    @field_validator("r_b")
+    @classmethod
+    def _finite_rb(cls, v: Vec3) -> Vec3:
+        check_finite(v, "r_b")
+        return v
+
     @model_validator(mode="after")
     def _one_of(self) -> Hydrostatics:
         if (self.volume is None) == (self.buoyancy is None):
             raise ValueError("give exactly one of 'volume' [m^3] or 'buoyancy' [N]")
-        check_finite(
-            [self.volume or 0.0, self.buoyancy or 0.0, self.fluid_density, self.gravity],
-            "hydrostatic data",
-        )
-        check_finite(self.r_b, "r_b")
         return self
 
     @property

@@ -84,6 +84,8 @@ def validate(model: type[M], data: Any, *, file: str | Path | None = None) -> M:
         return model.model_validate(data)
     except ValidationError as exc:
         errors = exc.errors(include_url=False)
+        # an unknown key explains a "missing" one next to it (a misspelling): report it first
+        errors.sort(key=lambda e: 0 if e["type"] == "extra_forbidden" else 1)
         first = errors[0]
         loc = tuple(
             p for p in first["loc"] if not (isinstance(p, str) and p.startswith("function-"))
@@ -96,6 +98,11 @@ def validate(model: type[M], data: Any, *, file: str | Path | None = None) -> M:
             hint = f"; did you mean '{near[0]}'?" if near else ""
             problem = f"unknown key; allowed keys here: {', '.join(allowed)}{hint}"
             value = first.get("input")
+        elif kind == "missing" and loc and isinstance(loc[-1], int):
+            problem = f"too few entries: entry [{loc[-1]}] is missing"
+            key = _dotted(loc[:-1]) or None
+            value = first.get("input")
+            kind = "too_short"
         elif kind == "missing":
             problem = "required key is missing"
             value = None

@@ -81,14 +81,16 @@ class InitialState:
     nu: tuple[float, ...] = (0.0,) * 6
 
 
-def _as_wrench(value: Wrench | tuple[float, ...] | list[float] | np.ndarray | None) -> Wrench:
+def _as_wrench(
+    value: Wrench | tuple[float, ...] | list[float] | np.ndarray | None, key: str
+) -> Wrench:
     if value is None:
         return Wrench()
     if isinstance(value, Wrench):
         return value
     arr = np.asarray(value, dtype=float)
     if arr.shape != (6,):
-        raise ConfigError("a wrench must have 6 components [N, N m]", value=value)
+        raise ConfigError("a wrench must have 6 components [N, N m]", key=key, value=value)
     return Wrench(base=tuple(float(a) for a in arr))  # type: ignore[arg-type]
 
 
@@ -201,14 +203,14 @@ def simulate(
             f"initial pitch within {math.degrees(pitch_margin):g} deg of +-90 deg, where the "
             "Euler-angle kinematics are singular; use attitude='quaternion'",
             key="initial_state.eta[4]",
-            value=eta0[4],
+            value=float(eta0[4]),
         )
 
     ss = np.random.SeedSequence(seed)
     v_seed, c_seed, t_seed, k_seed = (int(s.generate_state(1)[0]) for s in ss.spawn(4))
     if vehicle.variations:
         vehicle = vehicle.with_variations(seed=v_seed)
-    thrust_w, cable_w = _as_wrench(thrust), _as_wrench(cable)
+    thrust_w, cable_w = _as_wrench(thrust, "thrust"), _as_wrench(cable, "cable")
     t_sched = thrust_w.packed(t_seed)
     c_sched = cable_w.packed(k_seed)
     t_end = t0 + duration
