@@ -59,6 +59,34 @@ def vehicles() -> None:
     console.print(table)
 
 
+@app.command()
+def missions() -> None:
+    """List the shipped missions with their duration, waypoints and events."""
+    from auvtrack.cli.missions import list_missions
+
+    console.print(list_missions())
+
+
+@app.command("plot-mission")
+def plot_mission(
+    mission: Annotated[str, typer.Argument(help="shipped mission name or .toml path")] = (
+        "sampling"
+    ),
+    output: Annotated[Path, typer.Option("-o", "--output", help="PNG file to write")] = Path(
+        "mission.png"
+    ),
+) -> None:
+    """Write the 3-D view of a mission path with its waypoints and events (paper Fig. 2)."""
+    from auvtrack.cli.missions import plot_mission_file
+
+    try:
+        path = plot_mission_file(mission, output)
+    except ConfigError as exc:
+        _fail(exc)
+        return
+    console.print(f"wrote {escape(str(path))}")
+
+
 def _vector(text: str, n: int, what: str) -> tuple[float, ...]:
     try:
         vals = tuple(float(x) for x in text.split(","))
