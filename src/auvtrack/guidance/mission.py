@@ -315,14 +315,17 @@ class Mission:
 
     @property
     def name(self) -> str:
+        """The mission's name (``name`` in the file)."""
         return self.spec.name
 
     @property
     def description(self) -> str:
+        """One-line description (``description`` in the file)."""
         return self.spec.description
 
     @property
     def limits(self) -> Limits:
+        """The motion limits the path was checked against."""
         return self.spec.limits
 
     @property
@@ -342,6 +345,7 @@ class Mission:
 
     @property
     def n_waypoints(self) -> int:
+        """Number of waypoints."""
         return int(self.arrival_times.shape[0])
 
     @property
@@ -517,12 +521,10 @@ def _build_path(
     return concatenate(pieces, tol=1e-7)
 
 
-def _check_limits(ctx: _Context, ref: Reference, poses: np.ndarray) -> None:
+def _check_limits(ctx: _Context, ref: Reference) -> None:
     """Every leg of the compiled path against ``limits``; errors name the arriving waypoint."""
     lim = ctx.spec.limits
     pitch_max = math.radians(90.0 - lim.pitch_margin_deg)
-    w_max = math.radians(lim.max_angular_rate_deg)
-    wd_max = math.radians(lim.max_angular_acceleration_deg)
     for k in range(1, len(ctx.spec.waypoints)):
         t0, t1 = float(ctx.departure[k - 1]), float(ctx.arrival[k])
         ts = np.linspace(t0, t1, _SAMPLES_PER_LEG)
@@ -540,29 +542,26 @@ def _check_limits(ctx: _Context, ref: Reference, poses: np.ndarray) -> None:
                 f"90 - limits.pitch_margin_deg = {90.0 - lim.pitch_margin_deg:g} deg",
                 f"waypoints[{k}].pitch_deg", wp.pitch_deg,
             )
+        # peaks in the units of the limits (degrees for the angular ones)
         checks = (
-            ("speed", float(np.max(np.linalg.norm(d[:, 1, :3], axis=1))), lim.max_speed,
-             "limits.max_speed", "m/s", 1),
+            ("speed", float(np.max(np.linalg.norm(d[:, 1, :3], axis=1))),
+             lim.max_speed, "limits.max_speed", "m/s", 1),
             ("acceleration", float(np.max(np.linalg.norm(d[:, 2, :3], axis=1))),
              lim.max_acceleration, "limits.max_acceleration", "m/s^2", 2),
-            ("angular rate", float(np.max(np.abs(d[:, 1, 3:]))), w_max,
-             "limits.max_angular_rate_deg", "rad/s", 1),
-            ("angular acceleration", float(np.max(np.abs(d[:, 2, 3:]))), wd_max,
-             "limits.max_angular_acceleration_deg", "rad/s^2", 2),
+            ("angular rate", math.degrees(float(np.max(np.abs(d[:, 1, 3:])))),
+             lim.max_angular_rate_deg, "limits.max_angular_rate_deg", "deg/s", 1),
+            ("angular acceleration", math.degrees(float(np.max(np.abs(d[:, 2, 3:])))),
+             lim.max_angular_acceleration_deg, "limits.max_angular_acceleration_deg",
+             "deg/s^2", 2),
         )
         for what, peak, allowed, name, unit, order in checks:
             if peak > allowed * (1.0 + 1e-9):
                 # rates scale as 1/T, accelerations as 1/T^2 when a leg is stretched in time
                 needed = t_leg * (peak / allowed) ** (1.0 / order)
-                shown = f"{allowed:g} {unit}" if "deg" not in name else (
-                    f"{math.degrees(allowed):g} deg/s" + ("^2" if order == 2 else "")
-                )
-                peak_s = f"{peak:.4g} {unit}" if "deg" not in name else (
-                    f"{math.degrees(peak):.4g} deg/s" + ("^2" if order == 2 else "")
-                )
                 raise ctx.error(
-                    f"timing unreachable: peak {what} {peak_s} {leg} exceeds {name} = {shown}; "
-                    f"the leg needs about {needed:.4g} s instead of {t_leg:.4g} s",
+                    f"timing unreachable: peak {what} {peak:.4g} {unit} {leg} exceeds "
+                    f"{name} = {allowed:g} {unit}; the leg needs about {needed:.4g} s instead "
+                    f"of {t_leg:.4g} s",
                     key, value,
                 )
 
@@ -711,7 +710,7 @@ def build_mission(spec: MissionSpec, *, file: str | Path | None = None) -> Missi
     holds = np.array([w.hold for w in spec.waypoints])
     ref = _build_path(arr, dep, poses, stops, holds)
     ctx = _Context(fname, spec, arr, dep)
-    _check_limits(ctx, ref, poses)
+    _check_limits(ctx, ref)
     records: list[MissionEvent] = []
     variations: list[tuple[float, int, SamplePickup | Sloshing]] = []
     for i, ev in enumerate(spec.events):

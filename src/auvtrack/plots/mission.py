@@ -23,6 +23,8 @@ _EVENT_STYLE: dict[str, tuple[str, str, str]] = {
     "slosh_stop": ("v", "tab:purple", "sloshing ends"),
 }
 _DEFAULT_STYLE = ("D", "tab:gray", "event")
+#: Above this many waypoints, unnamed ones are drawn without their index.
+_MAX_INDEX_LABELS = 20
 
 
 def mission_figure(mission: Mission, *, n_samples: int = 2000) -> Figure:
@@ -55,8 +57,12 @@ def mission_figure(mission: Mission, *, n_samples: int = 2000) -> Figure:
         ax.scatter(wp[passing, 0], wp[passing, 1], wp[passing, 2], facecolors="none",
                    edgecolors="black", marker="o", s=30, label="pass-through", depthshade=False)
     # one label per distinct position ("start / home" when a path returns to its start)
+    # unnamed waypoints are labelled by index only when there are few of them
     labels: dict[tuple[float, float, float], list[str]] = {}
+    few = mission.n_waypoints <= _MAX_INDEX_LABELS
     for k, name in enumerate(mission.waypoint_names):
+        if mission.spec.waypoints[k].name is None and not few:
+            continue
         labels.setdefault(tuple(np.round(wp[k, :3], 6).tolist()), []).append(name)
     for (x, y, z), names in labels.items():
         ax.text(x, y, z, " " + " / ".join(dict.fromkeys(names)), fontsize=7)

@@ -217,8 +217,12 @@ def simulate(
     cur = current or Current()
     ctable = cur.table(t0, t_end, c_seed)
 
+    # parameter and input jumps, and the knots of the reference (its jerk jumps there)
+    ref_breaks = np.asarray(reference.breaks) if reference is not None else np.empty(0)
     breaks = np.unique(
-        np.concatenate([vehicle.breakpoints(), t_sched.breakpoints(), c_sched.breakpoints()])
+        np.concatenate(
+            [vehicle.breakpoints(), t_sched.breakpoints(), c_sched.breakpoints(), ref_breaks]
+        )
     )
     breaks = breaks[(breaks > t0) & (breaks < t_end)]
     ctx = make_context(
