@@ -10,7 +10,6 @@ returns a new vehicle.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -20,7 +19,7 @@ from auvtrack.dynamics import model as mdl
 from auvtrack.dynamics.schedules import PackedSchedule, Term, pack
 from auvtrack.dynamics.spec import VehicleSpec
 from auvtrack.errors import ConfigError
-from auvtrack.io.config import read_toml, validate
+from auvtrack.io.config import read_toml, resolve_file, shipped_files, validate
 
 if TYPE_CHECKING:
     from auvtrack.dynamics.variations import Variation
@@ -211,31 +210,14 @@ class Vehicle:
         return self.schedule.breakpoints()
 
 
-def _vehicle_dir() -> Path:
-    return Path(str(resources.files("auvtrack") / "data" / "vehicles"))
-
-
 def shipped_vehicles() -> dict[str, Path]:
     """Names and files of the vehicles shipped with the package."""
-    return {p.stem: p for p in sorted(_vehicle_dir().glob("*.toml"))}
+    return shipped_files("vehicles")
 
 
 def load_vehicle_spec(name_or_path: str | Path) -> tuple[VehicleSpec, str]:
     """Validated spec of a shipped vehicle (by name) or a vehicle file (by path)."""
-    text = str(name_or_path)
-    shipped = shipped_vehicles()
-    key = text.replace("_", "-").lower()
-    if key in shipped:
-        path = shipped[key]
-    else:
-        path = Path(text)
-        if path.suffix != ".toml" and not path.exists():
-            raise ConfigError(
-                f"unknown vehicle; shipped vehicles are {', '.join(shipped)}, or give the path "
-                "of a .toml vehicle file",
-                key="vehicle",
-                value=text,
-            )
+    path = resolve_file(name_or_path, "vehicles", "vehicle")
     data = read_toml(path)
     return validate(VehicleSpec, data, file=path), str(path)
 

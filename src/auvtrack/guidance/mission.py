@@ -27,7 +27,6 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -38,7 +37,7 @@ from auvtrack.dynamics.variations import SamplePickup, Sloshing
 from auvtrack.errors import ConfigError
 from auvtrack.guidance.primitives import hold, waypoint_spline
 from auvtrack.guidance.reference import Reference, concatenate
-from auvtrack.io.config import Frozen, read_toml, validate
+from auvtrack.io.config import Frozen, read_toml, resolve_file, shipped_files, validate
 
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 Vec3 = tuple[FiniteFloat, FiniteFloat, FiniteFloat]
@@ -743,13 +742,9 @@ def parse_mission(data: dict[str, Any], *, file: str | Path | None = None) -> Mi
     return build_mission(validate(MissionSpec, data, file=file), file=file)
 
 
-def _mission_dir() -> Path:
-    return Path(str(resources.files("auvtrack") / "data" / "missions"))
-
-
 def shipped_missions() -> dict[str, Path]:
     """Names and files of the missions shipped with the package ({name: path})."""
-    return {p.stem: p for p in sorted(_mission_dir().glob("*.toml"))}
+    return shipped_files("missions")
 
 
 def load_mission(name_or_path: str | Path) -> Mission:
@@ -761,17 +756,5 @@ def load_mission(name_or_path: str | Path) -> Mission:
         If the name is unknown, the file is missing or not TOML, or anything in it is invalid;
         the message names the file, the key and the value.
     """
-    text = str(name_or_path)
-    shipped = shipped_missions()
-    key = text.replace("_", "-").lower()
-    if key in shipped:
-        path = shipped[key]
-    else:
-        path = Path(text)
-        if path.suffix != ".toml" and not path.exists():
-            raise ConfigError(
-                f"unknown mission; shipped missions are {', '.join(shipped)}, or give the path of "
-                "a .toml mission file",
-                key="mission", value=text,
-            )
+    path = resolve_file(name_or_path, "missions", "mission")
     return parse_mission(read_toml(path), file=path)

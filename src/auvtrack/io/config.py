@@ -39,6 +39,38 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"not valid TOML ({exc})", file=str(p)) from None
 
 
+def shipped_files(folder: str) -> dict[str, Path]:
+    """Names (file stems) and paths of the TOML files shipped in ``auvtrack/data/<folder>``."""
+    from importlib import resources
+
+    base = Path(str(resources.files("auvtrack") / "data" / folder))
+    return {p.stem: p for p in sorted(base.glob("*.toml"))}
+
+
+def resolve_file(name_or_path: str | Path, folder: str, what: str) -> Path:
+    """The file of a shipped ``what`` (by name, ``_`` and ``-`` alike, any case) or a path.
+
+    Raises
+    ------
+    ConfigError
+        For a name that is neither shipped nor an existing or ``.toml`` path.
+    """
+    text = str(name_or_path)
+    shipped = shipped_files(folder)
+    key = text.replace("_", "-").lower()
+    if key in shipped:
+        return shipped[key]
+    path = Path(text)
+    if path.suffix != ".toml" and not path.exists():
+        raise ConfigError(
+            f"unknown {what}; shipped {what}s are {', '.join(shipped)}, or give the path of a "
+            f".toml {what} file",
+            key=what,
+            value=text,
+        )
+    return path
+
+
 def _fields_at(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
     """Names of the fields allowed at ``loc`` (the parent of an unknown key)."""
     current: Any = model
