@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 from numba import njit
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, field_validator
 
 from auvtrack.dynamics.kinematics import jacobian, jacobian_dot, jacobian_inv, wrap_angle
 from auvtrack.dynamics.vehicle import Structure
@@ -108,10 +108,6 @@ class SpeedGradientGains(Frozen):
         if any(not (s >= 0.0 and math.isfinite(s)) for s in v):
             raise ValueError("every leakage sigma_k must be a finite number >= 0")
         return v
-
-    @model_validator(mode="after")
-    def _done(self) -> SpeedGradientGains:
-        return self
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(K_p (6,6), K_v (6,6), Gamma (17,6,6), adapt (17,) as 0/1, sigma (17,))."""
