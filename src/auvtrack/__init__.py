@@ -8,13 +8,12 @@ schedules, a verified simulation core and labelled results.
 __version__ = "0.1.0"
 
 from auvtrack.dynamics.vehicle import load_vehicle
-from auvtrack.errors import ConfigError, SimulationError
+from auvtrack.errors import ConfigError
 from auvtrack.sim.engine import simulate
 from auvtrack.sim.result import load_result
 
 __all__ = [
     "ConfigError",
-    "SimulationError",
     "__version__",
     "load_result",
     "load_vehicle",

@@ -54,6 +54,3 @@ class ConfigError(ValueError):
         where = ": ".join(parts)
         super().__init__(f"{where}: {problem}" if where else problem)
 
-
-class SimulationError(RuntimeError):
-    """A simulation that cannot proceed (diverged, non-finite state, singular kinematics)."""

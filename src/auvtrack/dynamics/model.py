@@ -145,22 +145,6 @@ def coriolis_times(p: np.ndarray, v: np.ndarray, a: np.ndarray, out: np.ndarray)
 
 
 @njit(cache=True)
-def damping_matrix(p: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
-    """D(|v|) = D_l + sum_i D_qi |v_i| (6, 6)."""
-    for i in range(6):
-        for j in range(6):
-            out[i, j] = p[P_DL + 6 * i + j]
-    for k in range(6):
-        av = abs(v[k])
-        if av == 0.0:
-            continue
-        base = P_DQ + 36 * k
-        for i in range(6):
-            for j in range(6):
-                out[i, j] += p[base + 6 * i + j] * av
-
-
-@njit(cache=True)
 def damping_times(p: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
     """D(|v|) v without forming D."""
     for i in range(6):

@@ -230,30 +230,8 @@ def schedule_rate(
 
 
 # --------------------------------------------------------------------------------------
-# Scalar profiles a user writes, each compiled to terms with a given delta vector.
+# Seeded random profiles (drawn once when a schedule is compiled).
 # --------------------------------------------------------------------------------------
-
-
-def constant_terms(delta: dict[int, float], t_start: float = -INF) -> list[Term]:
-    """A constant change from ``t_start`` on (a single jump when t_start is finite)."""
-    return [Term(CONST, t_start, INF, delta=delta)]
-
-
-def periodic_terms(
-    delta: dict[int, float],
-    frequency_hz: float,
-    phase: float = 0.0,
-    t_start: float = -INF,
-    t_stop: float = INF,
-) -> list[Term]:
-    """delta * sin(2 pi f (t - t_start) + phase) on [t_start, t_stop) (phase referenced to
-    t = 0 when the start is unbounded)."""
-    return [Term(SIN, t_start, t_stop, 2 * math.pi * frequency_hz, phase, delta=delta)]
-
-
-def ramp_terms(delta: dict[int, float], t_start: float, t_end: float) -> list[Term]:
-    """A linear change from 0 at ``t_start`` to ``delta`` at ``t_end``, held after."""
-    return [Term(RAMP, -INF, INF, t_start, t_end, delta=delta)]
 
 
 def random_jump_levels(
