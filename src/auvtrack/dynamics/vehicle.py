@@ -113,8 +113,7 @@ def structure_from_parameters(t: float, p: np.ndarray, p_dot: np.ndarray) -> Str
     """Structural matrices from a packed vector p and its smooth rate p' (uses the kernels)."""
     m_mat = np.empty((6, 6))
     mdl.mass_matrix(p, m_mat)
-    # M is linear in p, so M' = M(p') with the affine-free part: the kernel adds nothing
-    # constant, so evaluating it at p' gives dM/dt exactly.
+    # M is linear in p (no constant term), so evaluating the same kernel at p' gives dM/dt.
     m_dot = np.empty((6, 6))
     mdl.mass_matrix(p_dot, m_dot)
     c = np.empty((6, 6, 6))
