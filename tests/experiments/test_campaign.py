@@ -308,6 +308,23 @@ def test_a_directory_of_another_campaign_is_refused(serial: Any, tmp_path: Path)
         run_campaign(changed, out, workers=0)
 
 
+def test_editing_a_data_file_the_runs_read_changes_the_campaign(tmp_path: Path) -> None:
+    """The fingerprint holds the bytes of the vehicle, mission, thruster and gains files the
+    runs read: a results directory of the campaign before a mission file was edited is not
+    taken for this one on resume."""
+    from auvtrack.io.config import shipped_files
+
+    mission = tmp_path / "mission.toml"
+    shutil.copyfile(shipped_files("missions")["sampling"], mission)
+    text = CAMPAIGN.replace('  "duration=4",', f'  "duration=4",\n  \'mission="{mission}"\',')
+    assert str(mission) in text
+    file = write_campaign(tmp_path, text)
+    first = plan_campaign(*load_campaign(file))
+    assert plan_campaign(*load_campaign(file)).fingerprint == first.fingerprint
+    mission.write_text(mission.read_text() + "\n# an edit that changes no value\n")
+    assert plan_campaign(*load_campaign(file)).fingerprint != first.fingerprint
+
+
 def test_a_diverging_run_is_a_row_and_the_campaign_goes_on(tmp_path: Path) -> None:
     """RK4 at 1 s steps blows the closed loop up at t = 5 s: those runs are rows with the
     engine's status and reason; the others complete."""

@@ -705,7 +705,8 @@ class CampaignPlan:
     runs : tuple of PlannedRun
     fingerprint : str
         SHA-256 of what determines the results (campaign without ``execution``, base
-        scenario data); a results directory belongs to one fingerprint.
+        scenario data, the bytes of every data file the runs read (:func:`data_files`),
+        the auvtrack version); a results directory belongs to one fingerprint.
     """
 
     spec: CampaignSpec
@@ -740,6 +741,29 @@ def _source(spec: CampaignSpec, key: str | None) -> str:
     return "the base scenario"
 
 
+def data_files(sc: ScenarioSpec) -> dict[str, str]:
+    """The data files a scenario reads (vehicle, mission, thruster model, gains preset),
+    each as ``folder:name`` -> SHA-256 of its bytes: part of a campaign's fingerprint, so
+    that editing a mission or vehicle file is not mistaken for the same campaign on
+    resume."""
+    named = [("vehicles", "vehicle", sc.vehicle), ("missions", "mission", sc.mission)]
+    if sc.actuators.mode == "full":
+        named.append(
+            ("thrusters", "actuators.full.thruster_model", sc.actuators.full.thruster_model)
+        )
+    gains = getattr(sc.controller, "gains", None)
+    if isinstance(gains, str):
+        named.append(("controllers", "controller.gains", gains))
+    out = {}
+    for folder, key, name in named:
+        path = resolve_file(name, folder, key)
+        try:
+            out[f"{folder}:{name}"] = hashlib.sha256(path.read_bytes()).hexdigest()
+        except OSError as exc:
+            raise ConfigError(f"cannot read it ({exc.strerror})", key=key, value=name) from None
+    return out
+
+
 def plan_campaign(spec: CampaignSpec, file: str | None = None) -> CampaignPlan:
     """Expand and validate every run of a campaign before any starts.
 
@@ -759,6 +783,7 @@ def plan_campaign(spec: CampaignSpec, file: str | None = None) -> CampaignPlan:
         ) from None
     base_seed = int(base_data.get("seed", 0)) if isinstance(base_data.get("seed", 0), int) else 0
     runs = []
+    files: dict[str, str] = {}
     for index in range(spec.n_runs):
         run = expand_run(spec, index, base_seed)
         try:
@@ -785,8 +810,15 @@ def plan_campaign(spec: CampaignSpec, file: str | None = None) -> CampaignPlan:
                 controller=sc.controller.kind,
             )
         )
+        files.update(data_files(sc))
+    from auvtrack import __version__
+
     stable = spec.model_dump(mode="json", exclude={"execution", "description"})
-    blob = json.dumps({"campaign": stable, "base": base_data}, sort_keys=True, default=str)
+    blob = json.dumps(
+        {"campaign": stable, "base": base_data, "files": files, "version": __version__},
+        sort_keys=True,
+        default=str,
+    )
     return CampaignPlan(
         spec=spec,
         file=str(file) if file is not None else "",
