@@ -1,12 +1,14 @@
 """Throughput of a campaign (issue 8): serial against a local Dask cluster of 1 and 2
 workers, and what Dask costs.
 
-Run:  .venv/bin/python benchmarks/bench_campaign.py [--runs N] [--duration S]
+Run:  .venv/bin/python benchmarks/bench_campaign.py [--runs N] [--duration S] [--full]
 
 The campaign is the shipped ``mass-and-sloshing`` (the paper's law, the law with Gamma x 100,
 computed torque with a 30 % low model and the PID, on the sampling mission with static
-thrusters, RK4 at 5 ms) cut to ``--duration`` seconds of mission and resized to ``--runs``
-runs (a multiple of its 4 controllers). Each mode runs the whole campaign into a fresh
+thrusters; the fast engine, which is RK4 at 10 ms without thruster chains) cut to
+``--duration`` seconds of mission and resized to ``--runs`` runs (a multiple of its 4
+controllers); with ``--full`` the thrusters are the case study's (full chains with the
+observer, exponential RK4 at 10 ms). Each mode runs the whole campaign into a fresh
 directory; the numba kernels are compiled (or loaded from the on-disk cache) before the
 clock starts.
 
@@ -36,9 +38,16 @@ from rich.table import Table
 
 from auvtrack.experiments.campaign import run_campaign, shipped_campaigns
 
+#: ``--full``: the case study's own actuators (full thruster chains with the observer,
+#: paper Sections 4-6) instead of the campaign's static thrusters.
+FULL = (
+    'actuators={ mode = "full", allocation = { method = "pseudo_inverse", saturation = "scale" } }'
+)
 
-def campaign_text(runs: int, duration: float) -> str:
-    """The shipped campaign with ``runs`` runs of ``duration`` s."""
+
+def campaign_text(runs: int, duration: float, full: bool = False) -> str:
+    """The shipped campaign with ``runs`` runs of ``duration`` s (with ``full`` thruster
+    dynamics: the case-study model)."""
     text = shipped_campaigns()["mass-and-sloshing"].read_text()
     laws = 4
     if runs % laws:
@@ -51,6 +60,9 @@ def campaign_text(runs: int, duration: float) -> str:
         if old not in text:  # pragma: no cover - the shipped file changed
             raise SystemExit(f"the shipped campaign no longer contains {old!r}")
         text = text.replace(old, new, 1)
+    if full:
+        static = next(line for line in text.splitlines() if line.startswith("  'actuators="))
+        text = text.replace(static, f"  '{FULL}',", 1)
     return text.replace('name = "mass-and-sloshing"', 'name = "bench-campaign"', 1)
 
 
@@ -58,6 +70,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--runs", type=int, default=200)
     parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--full", action="store_true", help="full thruster dynamics")
     args = parser.parse_args()
     console = Console()
     if not console.is_terminal:
@@ -65,9 +78,9 @@ def main() -> None:
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         file = Path(tmp) / "bench.toml"
-        file.write_text(campaign_text(args.runs, args.duration))
+        file.write_text(campaign_text(args.runs, args.duration, args.full))
         warm = Path(tmp) / "warm.toml"  # compile the kernels (or load them) before any clock
-        warm.write_text(campaign_text(4, 1.0))
+        warm.write_text(campaign_text(4, 1.0, args.full))
         run_campaign(warm, Path(tmp) / "warm", workers=0)
         rows = []
         for label, workers in (("serial", 0), ("local Dask", 1), ("local Dask", 2)):
@@ -94,7 +107,8 @@ def main() -> None:
     load1 = os.getloadavg()
     serial_run = rows[0]["run"]
     table = Table(
-        title=f"campaign throughput: {args.runs} runs x {args.duration:g} s, "
+        title=f"campaign throughput: {args.runs} runs x {args.duration:g} s"
+        f"{', full thrusters' if args.full else ''}, "
         f"{platform.machine()}, {os.cpu_count()} CPUs (load {load0[0]:.1f} -> {load1[0]:.1f})"
     )
     for col in (

@@ -11,23 +11,25 @@ stay out of the clock. BLAS and OpenMP are held to one thread: every number is o
 
 Sections (``--skip`` any of them):
 
-- ``full``: the multirate RK4 engine (default of ``auvtrack run``), RK4 at a step stable
-  with the thruster chains (1.25e-4 s), solve_ivp RK45 and Radau (scipy's default
+- ``full``: the engine, exponential RK4 (default of ``auvtrack run``) at its three
+  presets, the multirate RK4 engine, RK4 at a step stable with the thruster chains
+  (1.25e-4 s), solve_ivp RK45 and Radau (scipy's default
   tolerances and rtol = 1e-6; Radau with the structural Jacobian, and with scipy's own
   finite differences on the sparsity pattern), against DOP853 at rtol = atol = 1e-8
   (:data:`REFERENCE` says why not tighter; the static variant against 1e-10).
   Printed: integration wall time, whole call (integration plus the monitors recomputed at
-  every log point), real-time factor and ratio to the multirate engine (both of the
+  every log point), real-time factor and ratio to the engine (both of the
   integration), right-hand-side evaluations, largest position / attitude deviation from
   the reference at the log points. A case still running after ``--budget`` wall seconds
   is stopped and reported as such.
-- ``static``: the same with ``actuators.mode = static`` (no chains; RK4 at 5 ms is the
-  engine there).
-- ``mission``: the multirate engine, the fastest scipy configuration of ``full`` and the
-  DOP853 reference over the whole mission (the accuracy targets hold "through saturation
-  and mass jumps"; the first 60 s have neither), against RK4 at 1.25e-4 s
+- ``static``: the same with ``actuators.mode = static`` (no chains; the engine is RK4 at
+  10 ms there).
+- ``mission``: the engine's presets, the multirate engine, the fastest scipy
+  configuration of ``full`` and the DOP853 reference over the whole mission (the accuracy
+  targets hold "through saturation and mass jumps"; the first 60 s have neither), against
+  RK4 at 1.25e-4 s
   (:func:`mission` says why).
-- ``sweep``: the multirate engine over growing windows of the mission: cost per simulated
+- ``sweep``: the engine over growing windows of the mission: cost per simulated
   second must stay flat (linear growth).
 - ``memory``: peak memory of a whole-mission run (542.8 s) at the default 0.1 s log
   interval and at 100 Hz, each in a fresh child process (its resident set sampled every
@@ -62,7 +64,13 @@ import scipy  # noqa: E402
 
 from auvtrack.experiments.scenario import build, load_scenario  # noqa: E402
 from auvtrack.sim.engine import simulate  # noqa: E402
-from auvtrack.sim.integrators import RK4, MultirateRK4, ScipyReference  # noqa: E402
+from auvtrack.sim.integrators import (  # noqa: E402
+    EXPONENTIAL_PRESETS,
+    RK4,
+    ExponentialRK4,
+    MultirateRK4,
+    ScipyReference,
+)
 from auvtrack.sim.result import SimulationResult  # noqa: E402
 
 SECTIONS = ("full", "static", "mission", "sweep", "memory", "process")
@@ -95,6 +103,16 @@ class Row:
     pos: float
     att: float
     result: SimulationResult | None
+
+
+#: The engine at its three presets; the first row (the default) is "the engine" of the
+#: ratio column.
+ENGINES = {
+    f"exponential RK4 {name} dt={1e3 * dt:g} ms" + (" (engine)" if name == "default" else ""): (
+        ExponentialRK4(dt)
+    )
+    for name, dt in sorted(EXPONENTIAL_PRESETS.items(), key=lambda kv: kv[0] != "default")
+}
 
 
 def parts_for(overrides: list[str]) -> dict[str, Any]:
@@ -212,7 +230,8 @@ def compare(
 
 def full(duration: float, budget: float) -> list[Row]:
     cases = {
-        "multirate RK4 dt=5 ms, 20 chain sub-steps (engine)": MultirateRK4(0.005, 20),
+        **ENGINES,
+        "multirate RK4 dt=5 ms, 20 chain sub-steps": MultirateRK4(0.005, 20),
         "RK4 dt=1.25e-4 s": RK4(dt=1.25e-4),
         "RK45 rtol=1e-3 atol=1e-6 (scipy defaults)": ScipyReference("RK45", 1e-3, 1e-6),
         "RK45 rtol=1e-6 atol=1e-9": ScipyReference("RK45", 1e-6, 1e-9),
@@ -256,14 +275,14 @@ def full(duration: float, budget: float) -> list[Row]:
 
 def static(duration: float, budget: float) -> None:
     cases = {
-        "RK4 dt=5 ms (engine)": RK4(dt=0.005),
-        "RK4 dt=10 ms": RK4(dt=0.01),
+        "exponential RK4 dt=10 ms = RK4 without chains (engine)": ExponentialRK4(0.01),
+        "RK4 dt=5 ms": RK4(dt=0.005),
         "RK45 rtol=1e-6 atol=1e-9": ScipyReference("RK45", 1e-6, 1e-9),
         "Radau rtol=1e-6 atol=1e-9, structural Jacobian": ScipyReference("Radau", 1e-6, 1e-9),
     }
     compare(
         f"Static thrusters (Theorem 1 setting), first {duration:g} s of the mission",
-        ["actuators.mode=static", "integrator.kind=rk4"],
+        ["actuators.mode=static"],
         cases,
         duration,
         budget,
@@ -280,7 +299,8 @@ def mission(budget: float) -> None:
     it to 2.5e-11 m before 123 s and to 3e-7 m after: the dithering is where integrators
     part, at that level)."""
     cases = {
-        "multirate RK4 dt=5 ms, 20 chain sub-steps (engine)": MultirateRK4(0.005, 20),
+        **ENGINES,
+        "multirate RK4 dt=5 ms, 20 chain sub-steps": MultirateRK4(0.005, 20),
         "Radau rtol=1e-3 atol=1e-6, structural Jacobian": ScipyReference("Radau", 1e-3, 1e-6),
         "DOP853 rtol=atol=1e-8": REFERENCE,
     }
@@ -296,9 +316,9 @@ def mission(budget: float) -> None:
 
 def sweep(durations: list[float]) -> None:
     parts = parts_for([])
-    engine = MultirateRK4(0.005, 20)
+    engine = ExponentialRK4(EXPONENTIAL_PRESETS["default"])
     run_case(parts, engine, 0.2)
-    print("\n### Mission length, multirate engine\n")
+    print("\n### Mission length, the engine (exponential RK4, 10 ms)\n")
     print("| simulated [s] | integration [s] | per simulated second [ms] | whole call [s] |")
     print("|---|---|---|---|")
     per = []
@@ -356,7 +376,7 @@ print(json.dumps({"status": r.status, "points": int(r.time.size), "wall": wall,
 
 
 def memory() -> None:
-    print("\n### Memory, whole mission, full thrusters, multirate engine\n")
+    print("\n### Memory, whole mission, full thrusters, the engine (exponential RK4, 10 ms)\n")
     print(
         "| log interval | logged points | simulate call [s] | integration [s] | "
         "RSS before the call [MB] | peak RSS during the call [MB] | added by the run [MB] |"

@@ -25,6 +25,7 @@ from PIL import Image
 import auvtrack
 from auvtrack.experiments.scenario import build, load_scenario, shipped_scenarios
 from auvtrack.plots.run import FIGURES, FORMATS
+from auvtrack.sim.integrators import EXPONENTIAL_PRESETS
 from auvtrack.sim.result import load_result
 
 #: A guard against a hung run, not a measurement (the run takes about a minute).
@@ -134,9 +135,10 @@ def test_auvtrack_run_with_no_arguments_writes_the_case_study(
     assert manifest["auvtrack_version"] == auvtrack.__version__
     assert manifest["git"] == _git_head()
     solver = manifest["solver"]
-    assert manifest["scenario"]["integrator"]["kind"] == solver["name"] == "multirate_rk4"
-    assert solver["step"] == file_data["integrator"]["dt"]
-    assert solver["chain_substeps"] == file_data["integrator"]["substeps"]
+    assert manifest["scenario"]["integrator"]["kind"] == solver["name"] == "exponential_rk4"
+    assert solver["step"] == manifest["scenario"]["integrator"]["dt"]
+    assert solver["step"] == EXPONENTIAL_PRESETS["default"]
+    assert solver["exponential_steps"] > 0.99 * solver["steps"]
     assert solver["verified_accuracy"]
     timings = manifest["timings"]
     assert timings["total_s"] >= timings["simulation_s"] == solver["wall_time_s"] > 0

@@ -139,11 +139,14 @@ def test_unknown_preset_name_lists_the_shipped_ones() -> None:
 
 
 class _Run:
-    """The two things identifiable_errors reads from a result: ``time`` and ``U``."""
+    """The two things identifiable_errors reads from a result: ``U`` and its instants."""
 
     def __init__(self, u: np.ndarray) -> None:
-        self.time = np.zeros(u.shape[0])
         self._u = u
+
+    def time_of(self, name: str) -> np.ndarray:
+        assert name == "U"
+        return np.zeros(self._u.shape[0])
 
     def __getitem__(self, name: str) -> np.ndarray:
         assert name == "U"

@@ -130,4 +130,4 @@ def test_bad_input_exits_2(tmp_path: Path) -> None:
     res = CliRunner().invoke(app, ["run", "--set", "integrator.dtt=1", "-o", str(tmp_path)],
                              env=ENV)
     assert res.exit_code == 2
-    assert "did you mean 'dt'" in res.output
+    assert "did you mean 'dt'" in " ".join(res.output.split())  # however the console wraps

@@ -262,7 +262,11 @@ UNSTABLE = {
         "controller.gamma_scale=1e6",
     ],
     # chain sub-step 1.25 ms, beyond RK4's stability limit for the motor loops' poles
-    "multirate, 4 sub-steps": ["integrator.substeps=4"],
+    "multirate, 4 sub-steps": [
+        "integrator.kind=multirate_rk4",
+        "integrator.dt=0.005",
+        "integrator.substeps=4",
+    ],
 }
 
 

@@ -30,7 +30,7 @@ def test_multirate_engine_matches_solve_ivp_through_a_mass_jump() -> None:
     multirate RK4 (dt 0.005 s, 20 chain sub-steps) against DOP853 at rtol = atol = 1e-10 on
     the coupled system."""
     over = ["duration=3.0", PICKUP, "integrator.log_interval=0.01"]
-    fast = _run(over)
+    fast = _run(over, integrator=MultirateRK4(dt=0.005, substeps=20))
     ref = _run(over, integrator=ScipyReference(method="DOP853", rtol=1e-10, atol=1e-10))
     assert fast.status == ref.status == "completed"
     eta, eta_ref = fast.channels["eta_n"].data, ref.channels["eta_n"].data

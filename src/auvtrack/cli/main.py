@@ -216,6 +216,25 @@ def track(
     )
 
 
+#: ``auvtrack run --engine NAME``: what it means, and the scenario keys it sets.
+ENGINES: dict[str, tuple[str, list[str]]] = {
+    "fast": ("exponential RK4, the default", ['integrator.kind="exponential_rk4"']),
+    "multirate": (
+        "multirate RK4, 5 ms, chains at 0.25 ms",
+        ['integrator.kind="multirate_rk4"', "integrator.dt=0.005", "integrator.substeps=20"],
+    ),
+    "reference": (
+        "solve_ivp Radau, rtol = atol = 1e-8, structural Jacobian (slow)",
+        [
+            'integrator.kind="reference"',
+            'integrator.method="Radau"',
+            "integrator.rtol=1e-8",
+            "integrator.atol=1e-8",
+        ],
+    ),
+}
+
+
 @app.command()
 def run(
     scenario: Annotated[
@@ -231,6 +250,13 @@ def run(
     no_report: Annotated[bool, typer.Option("--no-report", help="skip figures and report")] = (
         False
     ),
+    engine: Annotated[
+        str | None,
+        typer.Option(
+            help="integrator instead of the scenario's: "
+            + "; ".join(f"{k}: {v[0]}" for k, v in ENGINES.items())
+        ),
+    ] = None,
 ) -> None:
     """Run a scenario (by default the paper's case study): simulate with a progress bar and
     write the result, a manifest, the figures and the report into the run directory. Exit
@@ -238,9 +264,15 @@ def run(
     result-<status>.nc), 2 on bad input."""
     from auvtrack.cli.run import execute
 
+    overrides = list(set_ or [])
+    if engine is not None:
+        if engine not in ENGINES:
+            _fail(ConfigError(f"allowed: {', '.join(ENGINES)}", key="--engine", value=engine))
+            return
+        overrides = [*ENGINES[engine][1], *overrides]  # an explicit --set still wins
     try:
         result, _, files = execute(
-            scenario, list(set_ or []), output, report=not no_report, console=console
+            scenario, overrides, output, report=not no_report, console=console
         )
     except ConfigError as exc:
         _fail(exc)

@@ -209,13 +209,13 @@ def identifiable_errors(
     Returns
     -------
     dict of str -> (n,) float
-        e_G at the result's log times: RMS over the path of the norm of the wrench
-        sum_{k in G} (U_k - U_k*) phi_k [N and N m combined, as in ||.||_F].
+        e_G at the log times of U (``result.time_of("U")``): RMS over the path of the
+        norm of the wrench sum_{k in G} (U_k - U_k*) phi_k [N and N m combined, as in ||.||_F].
     """
     groups = IDENTIFIABLE_GROUPS if groups is None else groups
     _, phi = mission_regressors(reference, interval)
     u = np.asarray(result["U"], dtype=float)
-    times = np.asarray(result.time, dtype=float)
+    times = np.asarray(result.time_of("U"), dtype=float)
     if getattr(vehicle, "variations", ()):
         u_star = np.stack([ideal_matrices(vehicle.structure(float(t))) for t in times])
     else:

@@ -656,7 +656,7 @@ def measure_run(
         else:
             notes.append(f"no channel '{name}'")
     if "U" in ds.variables:
-        u0 = np.asarray(ds["U"].isel(time=0).values, dtype=float)
+        u0 = np.asarray(ds["U"].isel({ds["U"].dims[0]: 0}).values, dtype=float)
         kw["u0_max"] = float(np.max(np.abs(u0)))
     disturbances = []
     for name, what in (("vc_n", "an ocean current"), ("tau_c_b", "a cable wrench")):

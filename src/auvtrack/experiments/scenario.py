@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from auvtrack.actuators.allocation import AllocationSpec
 from auvtrack.actuators.observer import ObserverSpec
@@ -119,17 +119,44 @@ class InitialSpec(Frozen):
 
 
 class IntegratorSpec(Frozen):
-    """``rk4`` (fixed step ``dt``), ``multirate_rk4`` (RK4 at ``dt`` with the thruster
-    chains sub-cycled ``substeps`` times per step; for full thrusters) or ``reference``
-    (solve_ivp ``method`` with rtol/atol)."""
+    """``exponential_rk4`` (the fast engine: fixed step ``dt`` or a named ``preset``, the
+    thruster chains' linear part exact; classical RK4 without full thrusters), ``rk4``
+    (fixed step ``dt``), ``multirate_rk4`` (RK4 at ``dt`` with the thruster chains
+    sub-cycled ``substeps`` times per step) or ``reference`` (solve_ivp ``method`` with
+    rtol/atol)."""
 
-    kind: Literal["rk4", "multirate_rk4", "reference"] = "rk4"
-    dt: float = Field(default=0.005, gt=0.0, allow_inf_nan=False)
-    substeps: int = Field(default=20, ge=2, multiple_of=2)
+    kind: Literal["exponential_rk4", "rk4", "multirate_rk4", "reference"] = "exponential_rk4"
+    preset: Literal["accurate", "default", "fast"] | None = None
+    dt: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
+    substeps: int | None = Field(default=None, ge=2, multiple_of=2)
+    saturation_margin: float = Field(default=0.9, gt=0.0, le=1.0)
     method: Literal["DOP853", "RK45", "Radau", "LSODA", "BDF"] = "DOP853"
     rtol: float = Field(default=1e-10, gt=0.0)
     atol: float = Field(default=1e-10, gt=0.0)
     log_interval: float = Field(default=0.1, gt=0.0, allow_inf_nan=False)
+    adaptive_log_interval: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _step_given_once(self) -> IntegratorSpec:
+        if self.preset is not None and self.kind != "exponential_rk4":
+            raise ValueError(
+                f"preset is a step of kind 'exponential_rk4', not of kind {self.kind!r}"
+            )
+        if self.preset is not None and self.dt is not None:
+            raise ValueError("give dt or preset, not both")
+        return self
+
+    @property
+    def step(self) -> float:
+        """The fixed step [s]: ``dt``, else the ``preset``'s, else the kind's default
+        (0.01 s for exponential_rk4, the verified closed-loop 0.005 s for RK4)."""
+        from auvtrack.sim.integrators import EXPONENTIAL_PRESETS
+
+        if self.dt is not None:
+            return self.dt
+        if self.kind == "exponential_rk4":
+            return EXPONENTIAL_PRESETS[self.preset or "default"]
+        return 0.005
 
 
 class OutputSpec(Frozen):
@@ -244,7 +271,7 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
     from auvtrack.guidance.mission import load_mission
     from auvtrack.sim.actuation import ActuatorSetup
     from auvtrack.sim.engine import InitialState
-    from auvtrack.sim.integrators import RK4, MultirateRK4, ScipyReference
+    from auvtrack.sim.integrators import RK4, ExponentialRK4, MultirateRK4, ScipyReference
 
     vehicle = load_vehicle(spec.vehicle)
     if spec.variations:
@@ -283,10 +310,11 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
     if a.mode == "full":
         from auvtrack.actuators.motor import load_thruster_model
 
-        if i.kind == "rk4" and i.dt > 2.5e-4:
+        if i.kind == "rk4" and i.step > 2.5e-4:
             raise ConfigError(
                 f"full thruster dynamics are stiff (poles up to {max(a.full.observer.g3_poles):g}"
-                " rad/s): use integrator.kind = 'multirate_rk4' (or rk4 with dt <= 2.5e-4)",
+                " rad/s): use integrator.kind = 'exponential_rk4' or 'multirate_rk4' (or rk4"
+                " with dt <= 2.5e-4)",
                 key="integrator.kind",
                 value=i.kind,
             )
@@ -308,10 +336,14 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
             vehicle, a.allocation, static=static, inflow_known=a.static.inflow_known
         )
     integrator: Any
-    if i.kind == "rk4":
-        integrator = RK4(dt=i.dt)
+    if i.kind == "exponential_rk4":
+        integrator = ExponentialRK4(
+            dt=i.step, substeps=i.substeps or 0, saturation_margin=i.saturation_margin
+        )
+    elif i.kind == "rk4":
+        integrator = RK4(dt=i.step)
     elif i.kind == "multirate_rk4":
-        integrator = MultirateRK4(dt=i.dt, substeps=i.substeps)
+        integrator = MultirateRK4(dt=i.step, substeps=i.substeps or 20)
     else:
         integrator = ScipyReference(method=i.method, rtol=i.rtol, atol=i.atol)
     t0 = float(mission.reference.t_start)
@@ -335,6 +367,7 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
             "cable": spec.environment.cable,
             "integrator": integrator,
             "log_interval": i.log_interval,
+            "adaptive_log_interval": i.adaptive_log_interval,
             "duration": spec.duration,
             "seed": spec.seed,
             "initial_state": InitialState(eta=tuple(eta), nu=tuple(nu)),
@@ -348,6 +381,7 @@ def _record(spec: ScenarioSpec, controller: Any, mission: Any) -> dict[str, Any]
     gains the controller actually uses (a preset name resolved), and the variations the
     mission's events induce (``mission_variations``, applied by the mission, not again)."""
     rec = spec.model_dump(mode="json")
+    rec["integrator"]["dt"] = spec.integrator.step
     gains = getattr(controller, "gains", None)
     if gains is not None and hasattr(gains, "model_dump"):
         rec["controller"]["gains_source"] = rec["controller"].get("gains")

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import time as _time
 from contextlib import nullcontext
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -32,9 +32,12 @@ from auvtrack.sim.integrators import (
     RK4,
     SINGULAR_ATTITUDE,
     STATUS,
+    ExponentialRK4,
     Integrator,
     MultirateRK4,
     ScipyReference,
+    exponential_arrays,
+    no_exponential,
     rk4_run,
     solve_ivp_run,
 )
@@ -54,6 +57,7 @@ from auvtrack.sim.loop import (
 )
 from auvtrack.sim.monitors import (
     VDOT_TERMS,
+    WRENCH_UNITS,
     actuator_channels,
     chain_channels,
     pid_channels,
@@ -62,6 +66,11 @@ from auvtrack.sim.monitors import (
 from auvtrack.sim.result import DIMS, Channel, SimulationResult
 
 Controller = SpeedGradient | PIDController
+
+#: Default logging interval of the adaptive matrices U when the log is faster [s].
+ADAPTIVE_LOG_INTERVAL = 0.1
+#: Log points per chunk of the monitors (the full state is kept for one chunk at a time).
+MONITOR_CHUNK = 2000
 
 #: Default margin to theta = +-90 deg within which Euler-angle kinematics stop the run [rad].
 PITCH_MARGIN = math.radians(5.0)
@@ -88,6 +97,12 @@ VERIFIED_ACCURACY = {
         "sampling mission through a 60 kg sample pickup: position and attitude error < 1e-6 "
         "(tests/sim/test_full_thrusters.py; whole mission vs RK4 at 1.25e-4 s: 4.0e-7 m, "
         "benchmarks/README.md)"
+    ),
+    "exponential_rk4+full": (
+        "closed loop with full thruster dynamics and observer, exponential RK4 (Krogstad) at "
+        "dt = 0.01 s against solve_ivp DOP853 (rtol = atol = 1e-10): 3 s through a 60 kg "
+        "pickup 5.5e-7 m, 3.6e-6 rad; 2 s with saturating allocation and voltages 3.2e-5 m, "
+        "5.4e-6 rad (tests/sim/test_exponential.py, docs/numerics.md)"
     ),
 }
 
@@ -127,6 +142,7 @@ def simulate(
     current: Current | None = None,
     integrator: Integrator | None = None,
     log_interval: float = 0.1,
+    adaptive_log_interval: float | None = None,
     attitude: Literal["euler", "quaternion"] = "euler",
     pitch_margin: float = PITCH_MARGIN,
     seed: int = 0,
@@ -161,10 +177,17 @@ def simulate(
         Thrust wrench tau_t(t) and cable wrench tau_c(t), body frame [N, N m].
     current : Current, optional
         Ocean current (NED).
-    integrator : RK4 or ScipyReference, optional
-        Defaults to ``RK4(dt=0.01)``.
+    integrator : ExponentialRK4, RK4, MultirateRK4 or ScipyReference, optional
+        Defaults to ``ExponentialRK4(dt=0.01)`` (the fast engine; classical RK4 at the same
+        step when there are no thruster chains).
     log_interval : float
         Logging interval [s]; for RK4 a whole multiple of its step.
+    adaptive_log_interval : float, optional
+        Logging interval of the adaptive matrices U [s], a whole multiple of
+        ``log_interval``; by default every log point, or when the log is faster than
+        :data:`ADAPTIVE_LOG_INTERVAL` the fewest log intervals spanning it (612 numbers a
+        point: at 100 Hz they would be most of a run's memory). Every other channel is
+        logged at ``log_interval``.
     attitude : {"euler", "quaternion"}
         Attitude representation of the plant state. With Euler angles the run stops with
         status ``failed`` when |theta| comes within ``pitch_margin`` [rad] of 90 deg.
@@ -214,7 +237,7 @@ def simulate(
         raise ConfigError("must be > 0", key="log_interval", value=log_interval)
     if attitude not in ("euler", "quaternion"):
         raise ConfigError("allowed: 'euler', 'quaternion'", key="attitude", value=attitude)
-    integ: Integrator = integrator if integrator is not None else RK4()
+    integ: Integrator = integrator if integrator is not None else ExponentialRK4()
     if initial_state is None and reference is not None:
         # start on the path, with the velocity of the path (the paper's case study)
         eta_r, deta_r, _ = reference.evaluate(t0)
@@ -332,18 +355,96 @@ def simulate(
         va0 = sig0[SIG_F + B_VA * n_thr : SIG_F + (B_VA + 1) * n_thr].copy()
         x0[-n_thr * N_CHAIN :] = chain.initial_state(f0, va0 if act_inflow else 0.0 * va0, va0)
 
+    # the adaptive matrices (612 numbers a point) at a coarser rate when the log is fast
+    if adaptive_log_interval is None:
+        # every log point, or the fewest whole log intervals spanning ADAPTIVE_LOG_INTERVAL
+        u_every = max(1, math.ceil(ADAPTIVE_LOG_INTERVAL / log_interval - 1e-9))
+    else:
+        u_every = round(adaptive_log_interval / log_interval)
+        if u_every < 1 or abs(u_every * log_interval - adaptive_log_interval) > 1e-9 * (
+            adaptive_log_interval
+        ):
+            raise ConfigError(
+                f"must be a whole multiple of log_interval {log_interval:g} s",
+                key="adaptive_log_interval",
+                value=adaptive_log_interval,
+            )
+    coords: dict[str, list[str]] = {}
+    if act_arrays is not None:
+        coords["thruster"] = [str(i) for i in range(act_arrays[2].shape[0])]
+    if isinstance(controller, SpeedGradient) and reference is not None:
+        coords.update(
+            {
+                "group": list(GROUP_NAMES),
+                "row": [str(i) for i in range(6)],
+                "col": [str(i) for i in range(6)],
+                "term": list(VDOT_TERMS),
+            }
+        )
+    pieces: list[tuple[np.ndarray, dict[str, Channel]]] = []
+    gains = controller.gains.arrays() if isinstance(controller, SpeedGradient) else None
+    monitor_s = [0.0]
+
+    def monitors(
+        t_log: np.ndarray, x_log: np.ndarray, index0: int, st: int
+    ) -> tuple[np.ndarray, dict[str, Channel]]:
+        """Every channel at the log points (t_log, x_log), the ``index0``-th of the run on."""
+        w0 = _time.perf_counter()
+        # a run that diverged logged huge (finite) states before it stopped: the monitors
+        # of those instants overflow to inf, which is what they are
+        quiet = np.errstate(over="ignore", invalid="ignore") if st != OK else nullcontext()
+        with quiet:
+            channels = _channels(vehicle, t_log, x_log, attitude)
+            act_ch, sig = actuator_channels(
+                ctx,
+                t_log,
+                x_log,
+                None if actuators is None else actuators.f_max,
+                act_mode != IDEAL and getattr(actuators, "static", False),
+            )
+            channels.update(act_ch)
+            if chain is not None:
+                channels.update(chain_channels(chain, x_log, sig, actuators.f_max))
+            channels["tau_c_b"] = Channel(sig["tau_c"], WRENCH_UNITS, ("wrench",), "cable wrench")
+            channels["vc_n"] = Channel(
+                sig["vc_n"], "m/s", ("xyz",), "ocean current velocity in NED"
+            )
+            if isinstance(controller, SpeedGradient) and reference is not None:
+                channels.update(
+                    speed_gradient_channels(
+                        vehicle, reference, controller, t_log, x_log, sig, u_every, index0, gains
+                    )
+                )
+            elif is_pid and reference is not None:
+                channels.update(pid_channels(reference, t_log, x_log))
+        monitor_s[0] += _time.perf_counter() - w0
+        return t_log.copy(), channels
+
     wall0 = _time.perf_counter()
+    integration_s = 0.0
+    if isinstance(integ, MultirateRK4 | ExponentialRK4) and chain is None:
+        integ = RK4(dt=integ.dt)  # no thruster chains: nothing stiff, classical RK4
     solver: dict[str, Any] = {"name": integ.name, "description": integ.describe()}
-    if isinstance(integ, MultirateRK4) and chain is None:
-        integ = RK4(dt=integ.dt)  # nothing to sub-cycle
-    if isinstance(integ, RK4 | MultirateRK4):
+    if isinstance(integ, RK4 | MultirateRK4 | ExponentialRK4):
         dt = integ.dt
-        chain_sub = integ.substeps if isinstance(integ, MultirateRK4) else 0
-        if isinstance(integ, MultirateRK4) and (chain_sub < 2 or chain_sub % 2):
-            raise ConfigError("must be an even number >= 2", key="substeps", value=chain_sub)
-        hist = np.zeros((3, 3, max(1, 0 if chain is None else chain.n)))
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ConfigError("RK4 step must be a finite number > 0", key="dt", value=dt)
+        chain_sub = 0
+        if isinstance(integ, MultirateRK4):
+            chain_sub = integ.substeps
+        elif isinstance(integ, ExponentialRK4):
+            chain_sub = integ.chain_substeps
+        if not isinstance(integ, RK4) and (chain_sub < 2 or chain_sub % 2):
+            raise ConfigError("must be an even number >= 2", key="substeps", value=chain_sub)
+        hist = np.zeros((3, 3, max(1, 0 if chain is None else chain.n)))
+        etd = no_exponential()
+        if isinstance(integ, ExponentialRK4):
+            if not 0.0 < integ.saturation_margin <= 1.0:
+                raise ConfigError(
+                    "must be in (0, 1]", key="saturation_margin", value=integ.saturation_margin
+                )
+            etd = exponential_arrays(ctx, dt, integ.saturation_margin)
+        counts = np.zeros(3, dtype=np.int64)
         # the last step is shortened when the duration is not a whole number of steps
         n_steps = max(1, math.ceil(duration / dt - 1e-9))
         log_every = round(log_interval / dt)
@@ -353,16 +454,19 @@ def simulate(
                 key="log_interval",
                 value=log_interval,
             )
-        n_log_max = n_steps // log_every + 2
-        t_log = np.empty(n_log_max)
-        x_log = np.empty((n_log_max, x0.shape[0]))
-        # chunks of whole log intervals, so a progress callback can follow the run; the
-        # result is the same bit for bit as one call
-        chunk = max(log_every, (round(progress_every / dt) // log_every) * log_every)
+        # chunks of whole log intervals, so a progress callback can follow the run and the
+        # monitors are computed chunk by chunk (the full state is not kept for the whole
+        # run); the result is the same bit for bit as one call
+        every = max(log_every, (round(progress_every / dt) // log_every) * log_every)
+        chunk = max(log_every, min(every, MONITOR_CHUNK * log_every, n_steps + log_every))
+        next_progress = every
+        t_buf = np.empty(chunk // log_every + 2)
+        x_buf = np.empty((chunk // log_every + 2, x0.shape[0]))
         status, n_log, t_stop, bad, substeps = OK, 0, t0, -1, 0
         x_start = x0
         for begin in range(0, n_steps, chunk):
             end = min(n_steps, begin + chunk)
+            w0 = _time.perf_counter()
             status, n_new, t_stop, bad, sub = rk4_run(
                 x_start,
                 t0,
@@ -374,22 +478,37 @@ def simulate(
                 breaks,
                 log_every,
                 ctx,
-                t_log[n_log:],
-                x_log[n_log:],
+                t_buf,
+                x_buf,
                 chain_sub,
                 hist,
+                etd,
+                counts,
             )
-            n_log += n_new
+            integration_s += _time.perf_counter() - w0
             substeps += sub
+            if n_new:
+                pieces.append(monitors(t_buf[:n_new], x_buf[:n_new], n_log, status))
+                x_start = x_buf[n_new - 1].copy()
+            n_log += n_new
             if status != OK:
                 break
-            x_start = x_log[n_log - 1].copy()
-            if progress is not None:
+            if progress is not None and (end >= next_progress or end == n_steps):
                 progress(t_stop, t_end)
-        t_log, x_log = t_log[:n_log], x_log[:n_log]
+                while next_progress <= end:
+                    next_progress += every
         solver.update(step=dt, steps=int(substeps), nfev=4 * int(substeps))
-        if chain_sub:
+        if isinstance(integ, MultirateRK4):
             solver.update(chain_substeps=chain_sub, nfev=7 * int(substeps))
+        if isinstance(integ, ExponentialRK4):
+            n_exp, n_sat, n_short = (int(c) for c in counts)
+            solver.update(
+                chain_substeps=chain_sub,
+                exponential_steps=n_exp,
+                multirate_steps_saturation=n_sat,
+                multirate_steps_shortened=n_short,
+                nfev=4 * n_exp + 7 * (n_sat + n_short),
+            )
     elif isinstance(integ, ScipyReference):
         n_log = math.floor(duration / log_interval + 1e-9) + 1
         t_eval = t0 + log_interval * np.arange(n_log)
@@ -397,6 +516,7 @@ def simulate(
             t_eval = np.append(t_eval, t_end)
         out = solve_ivp_run(x0, t0, t_end, breaks, t_eval, ctx, integ)
         status, t_stop, bad = out.status, out.t_stop, out.bad_index
+        integration_s = _time.perf_counter() - wall0
         keep = np.all(np.isfinite(out.x), axis=1)
         t_log, x_log = out.t[keep], out.x[keep]
         solver.update(
@@ -412,13 +532,17 @@ def simulate(
             if bad_pitch.size:
                 status, t_stop = SINGULAR_ATTITUDE, float(t_log[bad_pitch[0]])
                 t_log, x_log = t_log[: bad_pitch[0] + 1], x_log[: bad_pitch[0] + 1]
+        for a in range(0, t_log.shape[0], MONITOR_CHUNK):
+            b = min(t_log.shape[0], a + MONITOR_CHUNK)
+            pieces.append(monitors(t_log[a:b], x_log[a:b], a, status))
     else:  # pragma: no cover - typed
         raise ConfigError("unknown integrator", key="integrator", value=integ)
-    solver["wall_time_s"] = _time.perf_counter() - wall0
+    solver["wall_time_s"] = integration_s
+    solver["monitors_s"] = monitor_s[0]
     solver["breakpoints"] = int(breaks.shape[0])
     key: str = integ.name if controller is None or integ.name != "rk4" else "rk4+closed_loop"
-    if integ.name == "multirate_rk4":
-        key = "multirate_rk4+full"
+    if integ.name in ("multirate_rk4", "exponential_rk4"):
+        key = f"{integ.name}+full"
     solver["verified_accuracy"] = VERIFIED_ACCURACY[key]
 
     state_names = _state_names(attitude)
@@ -429,42 +553,7 @@ def simulate(
     if chain is not None:
         state_names += [f"chain{i}.{j}" for i in range(chain.n) for j in range(N_CHAIN)]
     message = _status_message(status, t_stop, bad, state_names, pitch_margin)
-    # a run that diverged logged huge (finite) states before it stopped: the monitors of
-    # those instants overflow to inf, which is what they are
-    quiet = np.errstate(over="ignore", invalid="ignore") if status != OK else nullcontext()
-    coords: dict[str, list[str]] = {}
-    with quiet:
-        channels = _channels(vehicle, t_log, x_log, attitude)
-        act_ch, sig = actuator_channels(
-            ctx,
-            t_log,
-            x_log,
-            None if actuators is None else actuators.f_max,
-            act_mode != IDEAL and getattr(actuators, "static", False),
-        )
-        channels.update(act_ch)
-        if chain is not None:
-            channels.update(chain_channels(chain, x_log, sig, actuators.f_max))
-        channels["tau_c_b"] = Channel(
-            sig["tau_c"], "N,N,N,N m,N m,N m", ("wrench",), "cable wrench"
-        )
-        channels["vc_n"] = Channel(sig["vc_n"], "m/s", ("xyz",), "ocean current velocity in NED")
-        if act_arrays is not None:
-            coords["thruster"] = [str(i) for i in range(act_arrays[2].shape[0])]
-        if isinstance(controller, SpeedGradient) and reference is not None:
-            channels.update(
-                speed_gradient_channels(vehicle, reference, controller, t_log, x_log, sig)
-            )
-            coords.update(
-                {
-                    "group": list(GROUP_NAMES),
-                    "row": [str(i) for i in range(6)],
-                    "col": [str(i) for i in range(6)],
-                    "term": list(VDOT_TERMS),
-                }
-            )
-        elif is_pid and reference is not None:
-            channels.update(pid_channels(reference, t_log, x_log))
+    channels, t_log = _join(pieces)
     return SimulationResult(
         time=t_log,
         channels=channels,
@@ -517,6 +606,21 @@ def _status_message(status: int, t_stop: float, bad: int, names: list[str], marg
         f"the model could not be evaluated at t = {t_stop:.6g} s "
         "(mass matrix not positive definite)"
     )
+
+
+def _join(
+    pieces: list[tuple[np.ndarray, dict[str, Channel]]],
+) -> tuple[dict[str, Channel], np.ndarray]:
+    """The channels of consecutive chunks of log points as one, and their instants."""
+    out = {}
+    for name, ch in list(pieces[0][1].items()):
+        parts = [p[1].pop(name) for p in pieces]  # each chunk's copy is freed as it is joined
+        own = None
+        if ch.time is not None:
+            own = np.concatenate([c.time for c in parts if c.time is not None])
+        out[name] = replace(ch, data=np.concatenate([c.data for c in parts]), time=own)
+        del parts
+    return out, np.concatenate([p[0] for p in pieces])
 
 
 def _channels(

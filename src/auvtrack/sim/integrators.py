@@ -21,10 +21,15 @@ import numpy as np
 from numba import njit
 from scipy import sparse
 from scipy.integrate import solve_ivp
+from scipy.linalg import expm
 
+from auvtrack.actuators import motor
 from auvtrack.actuators import observer as obs
 from auvtrack.sim.loop import (
     B_F_IDEAL,
+    B_N_IDEAL,
+    B_SAT,
+    B_U_A,
     B_VA,
     F_CHAIN,
     F_INFLOW,
@@ -150,7 +155,74 @@ class ScipyReference:
         )
 
 
-Integrator = RK4 | MultirateRK4 | ScipyReference
+#: Largest chain sub-step of the multirate RK4 steps inside :class:`ExponentialRK4` [s]
+#: (RK4 is stable on the chains up to about 2.5e-4 s: docs/numerics.md).
+CHAIN_STEP = 2.5e-4
+
+#: Steps of :class:`ExponentialRK4` by name (``integrator.preset`` of a scenario): the
+#: accuracy each gives on the case study is in docs/numerics.md.
+EXPONENTIAL_PRESETS = {"accurate": 0.0025, "default": 0.01, "fast": 0.02}
+
+
+@dataclass(frozen=True)
+class ExponentialRK4:
+    """Exponential Runge-Kutta of order 4 (Krogstad's ETDRK4) with the linear part of the
+    thruster chains integrated exactly; the fast engine (docs/numerics.md, "Exponential
+    RK4").
+
+    The whole state is x' = L x + N(t, x): L is the linear part of the thruster chains with
+    unsaturated armature voltage (motor, PID shaft-speed loop, G3 filter, load path,
+    observer; block diagonal, one 14 x 14 block per thruster, zero on the vehicle and
+    controller states); N is everything else, the vehicle, the adaptive law, the
+    allocation, the thrust and, for the chains, their inputs (ideal shaft rate, ideal
+    thrust) and the propeller load torque. Per step four evaluations of the whole
+    right-hand side; the chains' part of each stage is e^{cLh} z plus phi-function
+    matrices (precomputed once per run with ``scipy.linalg.expm``) times the chain inputs
+    at the stages. On the vehicle and controller states (L = 0) the scheme is classical
+    RK4.
+
+    Voltage saturation makes the chain nonlinear and stiff in N (the back-calculation
+    anti-windup term), which an explicit N cannot take at a step of milliseconds: a step
+    in which any stage, or the step's end, finds an armature voltage above
+    ``saturation_margin`` of its limit is recomputed by the multirate RK4 step
+    (:class:`MultirateRK4`, chains sub-cycled ``substeps`` times), as are steps shortened
+    to land on a breakpoint (a parameter jump, the final instant). Without full thrusters
+    (no chains) the scheme is classical RK4 at ``dt``.
+
+    Attributes
+    ----------
+    dt : float
+        Step [s] (:data:`EXPONENTIAL_PRESETS` names three).
+    substeps : int
+        Chain sub-steps of the multirate RK4 steps that replace saturated or shortened
+        steps (even, >= 2); 0: chain steps of at most :data:`CHAIN_STEP`.
+    saturation_margin : float
+        Fraction of the armature voltage limit above which a step is recomputed (0, 1].
+    """
+
+    dt: float = 0.01
+    substeps: int = 0
+    saturation_margin: float = 0.9
+    name: Literal["exponential_rk4"] = "exponential_rk4"
+
+    @property
+    def chain_substeps(self) -> int:
+        """``substeps``, or (0) the fewest even number with chain steps <= 0.25 ms."""
+        if self.substeps:
+            return self.substeps
+        m = math.ceil(self.dt / CHAIN_STEP - 1e-9)
+        return max(2, m + (m % 2))
+
+    def describe(self) -> str:
+        return (
+            f"exponential RK4 (Krogstad), fixed step {self.dt:g} s, thruster chains' linear "
+            "part exact; steps with an armature voltage above "
+            f"{self.saturation_margin:g} of its limit, and steps shortened to a breakpoint, "
+            f"by multirate RK4 with chains sub-cycled at {self.dt / self.chain_substeps:g} s"
+        )
+
+
+Integrator = RK4 | MultirateRK4 | ExponentialRK4 | ScipyReference
 
 
 @njit(cache=True)
@@ -340,6 +412,283 @@ def _mr_step(
     return True
 
 
+#: Chain inputs of the exponential step per thruster (rows of w): ideal shaft rate
+#: n_ideal (the G3 filter's input), ideal thrust f_ideal (the load path's input) and the
+#: propeller load torque Q (nonlinear in the shaft rate).
+W_N_IDEAL, W_F_IDEAL, W_Q = range(3)
+N_W = 3
+#: The phi-function input matrices of :func:`exponential_arrays` (index into G).
+G_A, G_B, G_C1, G_C2, G_W1, G_W23, G_W4 = range(7)
+
+
+def chain_linear_part(ch: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The thruster chains as z' = L z + B w while no armature voltage saturates.
+
+    Found by probing :func:`auvtrack.actuators.observer.chain_rhs` (so it is the model
+    the engine integrates, not a second copy of it) with the propeller load removed
+    (K_Q1 = K_Q2 = 0) and the voltage limit removed, where the chain is linear and
+    homogeneous in (z, n_ideal, f_ideal): column j of L is the derivative at z = e_j with
+    zero inputs; the n_ideal and f_ideal columns of B follow from two ideal thrusts (1 and
+    4 N: n_ideal = sqrt(f / K_1) separates them); the load torque enters the shaft-rate
+    equation alone, as -Q / J. tests/sim/test_exponential.py checks the identity
+    chain_rhs = L z + B w on random unsaturated states.
+
+    Returns
+    -------
+    L : (n, N_CHAIN, N_CHAIN) array
+    B : (n, N_CHAIN, N_W) array
+        Columns in the order of :data:`W_N_IDEAL`, :data:`W_F_IDEAL`, :data:`W_Q`.
+    """
+    p = ch[0].copy()
+    p[:, motor.P_KQ1] = 0.0
+    p[:, motor.P_KQ2] = 0.0
+    p[:, motor.P_UMAX] = math.inf
+    linear = (p, *ch[1:])
+    n_thr = p.shape[0]
+    nz = n_thr * obs.N_CHAIN
+    out = np.zeros(nz)
+    y = np.zeros((obs.N_Y, n_thr))
+    zero = np.zeros(n_thr)
+    lin = np.zeros((n_thr, obs.N_CHAIN, obs.N_CHAIN))
+    for j in range(obs.N_CHAIN):
+        z = np.zeros(nz)
+        z[j :: obs.N_CHAIN] = 1.0
+        obs.chain_rhs(z, zero, zero, zero, linear, out, y)
+        lin[:, :, j] = out.reshape(n_thr, obs.N_CHAIN)
+    probes = []
+    for f in (1.0, 4.0):
+        obs.chain_rhs(np.zeros(nz), np.full(n_thr, f), zero, zero, linear, out, y)
+        probes.append((out.reshape(n_thr, obs.N_CHAIN).copy(), y[obs.Y_N_IDEAL].copy()))
+    (o1, n1), (o4, n4) = probes
+    det = (4.0 * n1 - n4)[:, None]
+    b = np.zeros((n_thr, obs.N_CHAIN, N_W))
+    b[:, :, W_N_IDEAL] = (4.0 * o1 - o4) / det
+    b[:, :, W_F_IDEAL] = (n1[:, None] * o4 - n4[:, None] * o1) / det
+    b[:, obs.C_PLANT + motor.X_N, W_Q] = -1.0 / p[:, motor.P_J]
+    return lin, b
+
+
+def phi_functions(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """phi_0(A) = e^A, phi_1(A), phi_2(A), phi_3(A), phi_k(z) = sum_i z^i / (i + k)!, from
+    one matrix exponential: the first block row of exp([[A, I, 0, 0], [0, 0, I, 0],
+    [0, 0, 0, I], [0, 0, 0, 0]]) is [phi_0(A), phi_1(A), phi_2(A), phi_3(A)] (Higham,
+    Functions of Matrices, SIAM 2008, Theorem 10.11; A may be singular)."""
+    m = a.shape[0]
+    big = np.zeros((4 * m, 4 * m))
+    big[:m, :m] = a
+    for k in range(3):
+        big[k * m : (k + 1) * m, (k + 1) * m : (k + 2) * m] = np.eye(m)
+    e = expm(big)
+    return e[:m, :m], e[:m, m : 2 * m], e[:m, 2 * m : 3 * m], e[:m, 3 * m :]
+
+
+def exponential_arrays(
+    ctx: Any, h: float, saturation_margin: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The arrays of the exponential step of size h (:class:`ExponentialRK4`) for the
+    chains of ``ctx`` (empty without full thrusters).
+
+    With x' = L x + B w(t) on the chains, Krogstad's ETDRK4 (Krogstad, J. Comput. Phys.
+    203, 2005; coefficients as in Hochbruck and Ostermann, Acta Numerica 19, 2010, Sec. 2.3)
+    reads, for stages at 0, h/2, h/2, h with chain inputs w_1..w_4:
+
+        z_2 = e^{Lh/2} z + h/2 phi_1(Lh/2) B w_1
+        z_3 = z_2 + h phi_2(Lh/2) B (w_2 - w_1)
+        z_4 = e^{Lh} z + h phi_1(Lh) B w_1 + 2h phi_2(Lh) B (w_3 - w_1)
+        z+  = e^{Lh} z + h [(phi_1 - 3 phi_2 + 4 phi_3) B w_1
+                            + (2 phi_2 - 4 phi_3) B (w_2 + w_3) + (4 phi_3 - phi_2) B w_4]
+
+    (phi_k at Lh unless written). With L = 0 it is classical RK4.
+
+    Returns
+    -------
+    (e^{Lh/2} (n, 14, 14), e^{Lh} (n, 14, 14), G (n, 7, 14, N_W), [saturation_margin])
+        G holds the products with B in the order of :data:`G_A` .. :data:`G_W4`.
+    """
+    ch = ctx[17][0]
+    n_thr = ch[0].shape[0]
+    nc = obs.N_CHAIN
+    e_half = np.zeros((n_thr, nc, nc))
+    e_full = np.zeros((n_thr, nc, nc))
+    g = np.zeros((n_thr, 7, nc, N_W))
+    if n_thr:
+        lin, b = chain_linear_part(ch)
+        for i in range(n_thr):
+            e_half[i], e_full[i], g[i] = _exponential_block(lin[i], b[i], h)
+    return e_half, e_full, g, np.array([float(saturation_margin)])
+
+
+_BLOCK_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_BLOCK_CACHE_SIZE = 64
+
+
+def _exponential_block(
+    lin: np.ndarray, b: np.ndarray, h: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """e^{Lh/2}, e^{Lh} and the seven input matrices of one chain, cached on (L, B, h):
+    identical thrusters, and the runs of a campaign, share them."""
+    key = lin.tobytes() + b.tobytes() + np.float64(h).tobytes()
+    hit = _BLOCK_CACHE.get(key)
+    if hit is not None:
+        return hit
+    q0, q1, q2, _ = phi_functions(0.5 * h * lin)
+    f0, f1, f2, f3 = phi_functions(h * lin)
+    mats = (
+        0.5 * h * q1,
+        h * q2,
+        h * f1,
+        2.0 * h * f2,
+        h * (f1 - 3.0 * f2 + 4.0 * f3),
+        h * (2.0 * f2 - 4.0 * f3),
+        h * (4.0 * f3 - f2),
+    )
+    out = (q0, f0, np.stack([m @ b for m in mats]))
+    if len(_BLOCK_CACHE) >= _BLOCK_CACHE_SIZE:
+        _BLOCK_CACHE.pop(next(iter(_BLOCK_CACHE)))
+    _BLOCK_CACHE[key] = out
+    return out
+
+
+def no_exponential() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The ``etd`` argument of :func:`rk4_run` for the other fixed-step integrators."""
+    nc = obs.N_CHAIN
+    return np.zeros((0, nc, nc)), np.zeros((0, nc, nc)), np.zeros((0, 7, nc, N_W)), np.ones(1)
+
+
+@njit(cache=True)
+def _etd_inputs(x: np.ndarray, ctx: Any, margin: float, w: np.ndarray) -> bool:
+    """The chain inputs w (N_W, n) of the last right-hand-side evaluation, at x; True when
+    an armature voltage is above ``margin`` of its limit there."""
+    sig = ctx[16]
+    p = ctx[17][0][0]
+    c0 = ctx[0][F_CHAIN]
+    n_thr = w.shape[1]
+    near = False
+    for i in range(n_thr):
+        w[W_N_IDEAL, i] = sig[SIG_F + B_N_IDEAL * n_thr + i]
+        w[W_F_IDEAL, i] = sig[SIG_F + B_F_IDEAL * n_thr + i]
+        n = x[c0 + i * obs.N_CHAIN + obs.C_PLANT + motor.X_N]
+        va = sig[SIG_F + B_VA * n_thr + i]
+        w[W_Q, i] = abs(n) * (p[i, motor.P_KQ1] * n - p[i, motor.P_KQ2] * va)
+        u_a = sig[SIG_F + B_U_A * n_thr + i]
+        if sig[SIG_F + B_SAT * n_thr + i] != 0.0 or abs(u_a) > margin * p[i, motor.P_UMAX]:
+            near = True
+    return near
+
+
+@njit(cache=True)
+def _etd_chain(
+    base: np.ndarray,
+    g: np.ndarray,
+    terms: int,
+    i0: int,
+    v0: np.ndarray,
+    i1: int,
+    v1: np.ndarray,
+    i2: int,
+    v2: np.ndarray,
+    c0: int,
+    out: np.ndarray,
+) -> None:
+    """out[c0:] = base + G[:, i0] v0 (+ G[:, i1] v1 (+ G[:, i2] v2)), ``terms`` of them."""
+    n_thr = g.shape[0]
+    nc = obs.N_CHAIN
+    for i in range(n_thr):
+        for r in range(nc):
+            s = base[i * nc + r]
+            for j in range(N_W):
+                s += g[i, i0, r, j] * v0[j, i]
+                if terms > 1:
+                    s += g[i, i1, r, j] * v1[j, i]
+                if terms > 2:
+                    s += g[i, i2, r, j] * v2[j, i]
+            out[c0 + i * nc + r] = s
+
+
+@njit(cache=True)
+def _etd_step(
+    t: float,
+    h: float,
+    side: float,
+    x: np.ndarray,
+    ctx: Any,
+    etd: Any,
+    have_k1: bool,
+    k: np.ndarray,
+    w: np.ndarray,
+    xt: np.ndarray,
+    ez: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """One step of :class:`ExponentialRK4` from (t, x) into ``out``.
+
+    ``have_k1``: k[0] and w[0] already hold the evaluation at (t, x) (the previous step's
+    end). Workspaces: k (4, n), w (5, N_W, n_thr) (the last two rows for differences of
+    inputs), xt (n,), ez (2, n_thr N_CHAIN). Returns 0 (done), 1 (the model cannot be
+    evaluated) or 2 (an armature voltage is near or at its limit at a stage: nothing done,
+    the caller takes a multirate step instead).
+    """
+    e_half, e_full, g, margin = etd
+    c0 = ctx[0][F_CHAIN]
+    nc = obs.N_CHAIN
+    n_thr = g.shape[0]
+    mg = margin[0]
+    if not have_k1:
+        if not system_rhs(t, side, x, ctx, k[0]):
+            return 1
+        if _etd_inputs(x, ctx, mg, w[0]):
+            return 2
+    # e^{Lh/2} z and e^{Lh} z
+    for i in range(n_thr):
+        o = c0 + i * nc
+        for r in range(nc):
+            s_half = 0.0
+            s_full = 0.0
+            for c in range(nc):
+                s_half += e_half[i, r, c] * x[o + c]
+                s_full += e_full[i, r, c] * x[o + c]
+            ez[0, i * nc + r] = s_half
+            ez[1, i * nc + r] = s_full
+    dv = w[4]
+    # stage 2 at t + h/2
+    for i in range(c0):
+        xt[i] = x[i] + 0.5 * h * k[0, i]
+    _etd_chain(ez[0], g, 1, G_A, w[0], 0, w[0], 0, w[0], c0, xt)
+    if not system_rhs(t + 0.5 * h, side, xt, ctx, k[1]):
+        return 1
+    if _etd_inputs(xt, ctx, mg, w[1]):
+        return 2
+    # stage 3 at t + h/2
+    for i in range(c0):
+        xt[i] = x[i] + 0.5 * h * k[1, i]
+    for a in range(N_W):
+        for i in range(n_thr):
+            dv[a, i] = w[1, a, i] - w[0, a, i]
+    _etd_chain(ez[0], g, 2, G_A, w[0], G_B, dv, 0, dv, c0, xt)
+    if not system_rhs(t + 0.5 * h, side, xt, ctx, k[2]):
+        return 1
+    if _etd_inputs(xt, ctx, mg, w[2]):
+        return 2
+    # stage 4 at t + h
+    for i in range(c0):
+        xt[i] = x[i] + h * k[2, i]
+    for a in range(N_W):
+        for i in range(n_thr):
+            dv[a, i] = w[2, a, i] - w[0, a, i]
+    _etd_chain(ez[1], g, 2, G_C1, w[0], G_C2, dv, 0, dv, c0, xt)
+    if not system_rhs(t + h, side, xt, ctx, k[3]):
+        return 1
+    if _etd_inputs(xt, ctx, mg, w[3]):
+        return 2
+    for i in range(c0):
+        out[i] = x[i] + h / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+    for a in range(N_W):
+        for i in range(n_thr):
+            dv[a, i] = w[1, a, i] + w[2, a, i]
+    _etd_chain(ez[1], g, 3, G_W1, w[0], G_W23, dv, G_W4, w[3], c0, out)
+    return 0
+
+
 @njit(cache=True)
 def rk4_run(
     x0: np.ndarray,
@@ -356,6 +705,8 @@ def rk4_run(
     x_log: np.ndarray,
     chain_substeps: int,
     hist: np.ndarray,
+    etd: Any,
+    counts: np.ndarray,
 ) -> tuple[int, int, float, int, int]:
     """Integrate on the grid t0 + k dt (k = 0..n_steps, the last point moved to t_final),
     splitting a grid step at every breakpoint strictly inside it; log x at every
@@ -367,7 +718,11 @@ def rk4_run(
     :func:`~auvtrack.sim.loop.system_check` is called after every step.
 
     ``chain_substeps`` > 0: the multirate step of :class:`MultirateRK4` with that many chain
-    sub-steps (``hist`` (3, 3, n_thrusters) carries the chain inputs between calls).
+    sub-steps (``hist`` (3, 3, n_thrusters) carries the chain inputs between calls). With
+    ``etd`` non-empty (:func:`exponential_arrays` for the step ``dt``): the step of
+    :class:`ExponentialRK4`, falling back to the multirate step where a voltage saturates
+    and on steps shortened to a breakpoint. ``counts`` (3,) int64 receives the number of
+    exponential steps, of multirate steps for saturation and of shortened steps.
 
     Returns
     -------
@@ -380,6 +735,11 @@ def rk4_run(
     k = np.empty((4, n))
     xt = np.empty(n)
     ws = np.empty(5 * n)
+    use_etd = etd[1].shape[0] > 0
+    n_thr = etd[1].shape[0]
+    w = np.zeros((5, N_W, max(1, n_thr)))
+    ez = np.zeros((2, max(1, n_thr) * obs.N_CHAIN))
+    have_k1 = False
     t = t0 + step_begin * dt if step_begin > 0 else t0
     n_log = 0
     if step_begin == 0:
@@ -402,7 +762,26 @@ def rk4_run(
             h = t_end - t
             if h > 0.0:
                 side = t + 0.5 * h
-                if chain_substeps > 0:
+                if use_etd:
+                    code = 2
+                    if abs(h - dt) <= 1e-9 * dt:
+                        code = _etd_step(t, h, side, x, ctx, etd, have_k1, k, w, xt, ez, xn)
+                        if code == 0:
+                            # the end, evaluated once for the check and the next step's k1
+                            # (valid there unless a breakpoint changes the side)
+                            have_k1 = system_rhs(t_end, side, xn, ctx, k[0])
+                            if have_k1 and _etd_inputs(xn, ctx, etd[3][0], w[0]):
+                                code = 2
+                            have_k1 = have_k1 and code == 0 and t_end == t_next
+                    if code == 2:
+                        counts[1 if abs(h - dt) <= 1e-9 * dt else 2] += 1
+                        hist[2, 0, 0] = 0.0
+                        ok = _mr_step(t, h, side, x, ctx, chain_substeps, hist, k, xt, xn, ws)
+                        have_k1 = False
+                    else:
+                        counts[0] += 1
+                        ok = code == 0
+                elif chain_substeps > 0:
                     ok = _mr_step(t, h, side, x, ctx, chain_substeps, hist, k, xt, xn, ws)
                 else:
                     ok = _rk4_step(t, h, side, x, ctx, k, xt, xn)
@@ -427,6 +806,7 @@ def rk4_run(
         t = t_next
         while b < nb and breaks[b] <= t + 1e-12 * max(1.0, abs(t)):
             b += 1
+            have_k1 = False  # a jump at the grid point: the next step sees its other side
         if (step + 1) % log_every == 0 or step == n_steps - 1:
             t_log[n_log] = t
             x_log[n_log, :] = x

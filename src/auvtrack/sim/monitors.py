@@ -23,19 +23,22 @@ one). U_17* = M'/2 makes the term v~^T (M'/2 - U_17*) v~ vanish identically.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from auvtrack.actuators.observer import C_SAT_TIME, N_CHAIN
 from auvtrack.control.speed_gradient import (
     N_U,
-    errors_at,
-    ideal_matrices,
-    ideal_matrix_rates,
     regressors,
+    tracking_errors,
 )
+from auvtrack.dynamics import model as mdl
 from auvtrack.dynamics.kinematics import rotation_nb
+from auvtrack.dynamics.schedules import schedule_accel, schedule_rate, schedule_value
+from auvtrack.guidance.reference import reference_eval
 from auvtrack.sim.loop import (
     B_F,
     B_F_IDEAL,
@@ -73,42 +76,74 @@ POSE_UNITS = "m,m,m,rad,rad,rad"
 TWIST_UNITS = "m/s,m/s,m/s,rad/s,rad/s,rad/s"
 
 
+#: The per-thruster signal blocks of :func:`_signals`, by name.
+SIGNAL_BLOCKS = {
+    "f": B_F,
+    "n": B_N,
+    "v_a": B_VA,
+    "f_ideal": B_F_IDEAL,
+    "n_ideal": B_N_IDEAL,
+    "g3_n_ideal": B_G3N,
+    "n_r": B_N_R,
+    "u_a": B_U_A,
+    "saturated": B_SAT,
+}
+
+
+@njit(cache=True)
+def _signals_kernel(
+    t_log: np.ndarray,
+    x_log: np.ndarray,
+    ctx: Any,
+    wrenches: np.ndarray,
+    scale: np.ndarray,
+    blocks: np.ndarray,
+) -> None:
+    """The loop's signals at every log point: wrenches (n, 3, 6) = tau_cmd, tau_t, tau_c;
+    the current into wrenches[:, 3, :3]; the allocation scale (n,); the per-thruster
+    blocks (n, N_BLOCKS, n_thr)."""
+    sig = ctx[16]
+    n_thr = blocks.shape[2]
+    scratch = np.empty(x_log.shape[1])
+    for i in range(t_log.shape[0]):
+        t = t_log[i]
+        control_signals(t, t, x_log[i], ctx, scratch)
+        for a in range(6):
+            wrenches[i, 0, a] = sig[SIG_TAU_CMD + a]
+            wrenches[i, 1, a] = sig[SIG_TAU_T + a]
+            wrenches[i, 2, a] = ctx[8][a]
+        for a in range(3):
+            wrenches[i, 3, a] = ctx[9][a]
+        scale[i] = sig[SIG_SCALE]
+        for b in range(N_BLOCKS):
+            for j in range(n_thr):
+                blocks[i, b, j] = sig[SIG_F + b * n_thr + j]
+
+
 def _signals(ctx: Any, t_log: np.ndarray, x_log: np.ndarray) -> dict[str, np.ndarray]:
     n = t_log.shape[0]
-    sig = ctx[16]
     n_thr = ctx[14][2].shape[0]
-    scratch = np.empty(x_log.shape[1])
+    wrenches = np.zeros((n, 4, 6))
+    scale = np.empty(n)
+    blocks = np.empty((n, N_BLOCKS, n_thr))
+    _signals_kernel(
+        np.ascontiguousarray(t_log, dtype=float),
+        np.ascontiguousarray(x_log, dtype=float),
+        ctx,
+        wrenches,
+        scale,
+        blocks,
+    )
     out = {
-        "tau_cmd": np.empty((n, 6)),
-        "tau_t": np.empty((n, 6)),
-        "tau_c": np.empty((n, 6)),
-        "vc_n": np.empty((n, 3)),
-        "scale": np.empty(n),
+        "tau_cmd": wrenches[:, 0].copy(),
+        "tau_t": wrenches[:, 1].copy(),
+        "tau_c": wrenches[:, 2].copy(),
+        "vc_n": wrenches[:, 3, :3].copy(),
+        "scale": scale,
     }
-    names = {
-        "f": B_F,
-        "n": B_N,
-        "v_a": B_VA,
-        "f_ideal": B_F_IDEAL,
-        "n_ideal": B_N_IDEAL,
-        "g3_n_ideal": B_G3N,
-        "n_r": B_N_R,
-        "u_a": B_U_A,
-        "saturated": B_SAT,
-    }
-    for key in names:
-        out[key] = np.empty((n, n_thr))
-    assert len(names) == N_BLOCKS
-    for i in range(n):
-        t = float(t_log[i])
-        control_signals(t, t, np.ascontiguousarray(x_log[i]), ctx, scratch)
-        out["tau_cmd"][i] = sig[SIG_TAU_CMD : SIG_TAU_CMD + 6]
-        out["tau_t"][i] = sig[SIG_TAU_T : SIG_TAU_T + 6]
-        out["tau_c"][i] = ctx[8]
-        out["vc_n"][i] = ctx[9]
-        out["scale"][i] = sig[SIG_SCALE]
-        for key, b in names.items():
-            out[key][i] = sig[SIG_F + b * n_thr : SIG_F + (b + 1) * n_thr]
+    assert len(SIGNAL_BLOCKS) == N_BLOCKS
+    for key, b in SIGNAL_BLOCKS.items():
+        out[key] = blocks[:, b, :].copy()
     return out
 
 
@@ -169,6 +204,196 @@ def chain_channels(
     }
 
 
+@njit(cache=True)
+def _ideal_into(p: np.ndarray, g_coef: float, u: np.ndarray, m_dot_p: np.ndarray) -> None:
+    """U_1*..U_16* (17, 6, 6) of the packed parameters p into u (the derivation note's
+    ideal matrices, :func:`auvtrack.control.speed_gradient.ideal_matrices`), with the
+    gravity entry of p replaced by ``g_coef`` in B1, B2 (a coefficient: for the rates of
+    U*, g does not vary), and U_17* = M(m_dot_p) / 2."""
+    e = np.zeros(6)
+    for i in range(6):
+        e[:] = 0.0
+        e[i] = 1.0
+        mdl.coriolis_matrix(p, e, u[i])
+    for i in range(6):
+        for j in range(6):
+            u[6, i, j] = p[mdl.P_DL + 6 * i + j]
+            for k in range(6):
+                u[7 + i, j, k] = p[mdl.P_DQ + 36 * i + 6 * j + k]
+    pg = p.copy()
+    pg[mdl.P_G] = g_coef
+    mdl.restoring_split(pg, u[13], u[14])
+    for i in range(6):
+        for j in range(6):
+            u[13, i, j] = -u[13, i, j]
+            u[14, i, j] = -u[14, i, j]
+    mdl.mass_matrix(p, u[15])
+    mdl.mass_matrix(m_dot_p, u[16])
+    for i in range(6):
+        for j in range(6):
+            u[16, i, j] *= 0.5
+
+
+@njit(cache=True)
+def _speed_gradient_monitor(
+    t_log: np.ndarray,
+    x_log: np.ndarray,
+    sched: Any,
+    ref_tab: Any,
+    kp: np.ndarray,
+    kv: np.ndarray,
+    gam_inv: np.ndarray,
+    adapt: np.ndarray,
+    sigma: np.ndarray,
+    known_current: bool,
+    vc_n: np.ndarray,
+    tau_c: np.ndarray,
+    tau_t: np.ndarray,
+    tau_cmd: np.ndarray,
+    out_eta_r: np.ndarray,
+    out_e: np.ndarray,
+    out_ve: np.ndarray,
+    out_q: np.ndarray,
+    out_v: np.ndarray,
+    out_u_err: np.ndarray,
+    out_terms: np.ndarray,
+    out_mismatch: np.ndarray,
+) -> None:
+    """The speed-gradient monitors at every log point, compiled: per point the tracking
+    errors (9)-(10), the regressors, U_k* and U_k*' from the packed parameters and their
+    rates, Q (8), V (14), ||U_k - U_k*||, the model mismatch and the terms of the V'
+    identity (docs/controller.md). tests/sim/test_monitors.py holds the same computation
+    in numpy, point by point, as its reference."""
+    n_p = sched[0].shape[0]
+    p = np.empty(n_p)
+    p_dot = np.empty(n_p)
+    p_ddot = np.empty(n_p)
+    ref = np.empty((4, 6))
+    e = np.empty(6)
+    v_virt = np.empty(6)
+    ve = np.empty(6)
+    d = np.empty(6)
+    d_true = np.empty(6)
+    jm = np.empty((6, 6))
+    scratch = (np.empty(6), np.empty(6), np.empty(6), np.empty((6, 6)))
+    phi = np.empty((N_U, 6))
+    r_nb = np.empty((3, 3))
+    vc_true = np.zeros(6)
+    vc_known = np.zeros(6)
+    k = np.empty(3)
+    u_star = np.empty((N_U, 6, 6))
+    u_dot = np.empty((N_U, 6, 6))
+    du = np.empty((N_U, 6, 6))
+    g_dot = np.empty((6, 6))
+    for i in range(t_log.shape[0]):
+        t = t_log[i]
+        x = x_log[i]
+        eta = x[0:6]
+        nu = x[6:12]
+        reference_eval(t, ref_tab[0], ref_tab[1], ref_tab[2], ref)
+        rotation_nb(eta[3], eta[4], eta[5], r_nb)
+        for a in range(3):
+            vc_true[a] = r_nb[0, a] * vc_n[i, 0] + r_nb[1, a] * vc_n[i, 1] + r_nb[2, a] * vc_n[i, 2]
+            vc_known[a] = vc_true[a] if known_current else 0.0
+        tracking_errors(eta, nu, ref, kp, vc_known, e, v_virt, ve, d, jm)
+        tracking_errors(
+            eta, nu, ref, kp, vc_true, scratch[0], scratch[1], scratch[2], d_true, scratch[3]
+        )
+        for a in range(3):
+            k[a] = jm[2, a]
+        regressors(nu, k, d, ve, phi)
+        schedule_value(
+            t, t, sched[0], sched[1], sched[2], sched[3], sched[4], sched[5], sched[6], p
+        )
+        schedule_rate(
+            t, t, sched[0], sched[1], sched[2], sched[3], sched[4], sched[5], sched[6], p_dot
+        )
+        schedule_accel(
+            t, t, sched[0], sched[1], sched[2], sched[3], sched[4], sched[5], sched[6], p_ddot
+        )
+        _ideal_into(p, p[mdl.P_G], u_star, p_dot)
+        _ideal_into(p_dot, p[mdl.P_G], u_dot, p_ddot)
+        m = u_star[15]
+        q = 0.0
+        for a in range(6):
+            out_eta_r[i, a] = ref[0, a]
+            out_e[i, a] = e[a]
+            out_ve[i, a] = ve[a]
+            q += 0.5 * e[a] * e[a]
+            for b in range(6):
+                q += 0.5 * ve[a] * m[a, b] * ve[b]
+        out_q[i] = q
+        lyap = q
+        t_frozen = 0.0
+        t_leak = 0.0
+        t_var = 0.0
+        for a in range(6):
+            out_mismatch[i, a] = 0.0
+        for g in range(N_U):
+            norm2 = 0.0
+            for a in range(6):
+                for b in range(6):
+                    du[g, a, b] = x[12 + 36 * g + 6 * a + b] - u_star[g, a, b]
+                    norm2 += du[g, a, b] * du[g, a, b]
+            out_u_err[i, g] = math.sqrt(norm2)
+            # tr(du^T Gamma^-1 du) and tr(du^T Gamma^-1 U*')
+            for a in range(6):
+                for b in range(6):
+                    s = 0.0
+                    for c in range(6):
+                        s += gam_inv[g, a, c] * du[g, c, b]
+                    g_dot[a, b] = s
+            tr_v = 0.0
+            tr_var = 0.0
+            for a in range(6):
+                for b in range(6):
+                    tr_v += du[g, a, b] * g_dot[a, b]
+            for a in range(6):
+                for c in range(6):
+                    for b in range(6):
+                        tr_var += du[g, a, b] * gam_inv[g, a, c] * u_dot[g, c, b]
+            lyap += 0.5 * tr_v
+            t_var -= tr_var
+            dphi_dot_ve = 0.0
+            for a in range(6):
+                s = 0.0
+                for b in range(6):
+                    s += du[g, a, b] * phi[g, b]
+                out_mismatch[i, a] += s
+                dphi_dot_ve += s * ve[a]
+            if adapt[g] == 0.0:
+                t_frozen += dphi_dot_ve
+            else:
+                s = 0.0
+                for a in range(6):
+                    for b in range(6):
+                        s += du[g, a, b] * x[12 + 36 * g + 6 * a + b]
+                t_leak -= sigma[g] * s
+        out_v[i] = lyap
+        t_pos = 0.0
+        t_vel = 0.0
+        t_cur = 0.0
+        t_cab = 0.0
+        t_act = 0.0
+        for a in range(6):
+            for b in range(6):
+                t_pos -= e[a] * kp[a, b] * e[b]
+                t_vel -= ve[a] * kv[a, b] * ve[b]
+                t_cur -= ve[a] * m[a, b] * (d_true[b] - d[b])
+            t_cab += ve[a] * tau_c[i, a]
+            t_act += ve[a] * (tau_t[i, a] - tau_cmd[i, a])
+        for a in range(3):
+            t_cur += e[a] * vc_n[i, a]
+        out_terms[i, 0] = t_pos
+        out_terms[i, 1] = t_vel
+        out_terms[i, 2] = t_cur
+        out_terms[i, 3] = t_cab
+        out_terms[i, 4] = t_act
+        out_terms[i, 5] = t_frozen
+        out_terms[i, 6] = t_leak
+        out_terms[i, 7] = t_var
+
+
 def speed_gradient_channels(
     vehicle: Any,
     reference: Any,
@@ -176,11 +401,18 @@ def speed_gradient_channels(
     t_log: np.ndarray,
     x_log: np.ndarray,
     sig: dict[str, np.ndarray],
+    u_every: int = 1,
+    index0: int = 0,
+    gains: tuple[np.ndarray, ...] | None = None,
 ) -> dict[str, Channel]:
-    """Tracking errors, adaptive matrices, Q, V, ||U_k - U_k*|| and the V' terms."""
+    """Tracking errors, adaptive matrices, Q, V, ||U_k - U_k*|| and the V' terms.
+
+    The matrices U themselves (612 numbers a point) are kept at every ``u_every``-th log
+    point only, counting from ``index0`` (the index of ``t_log[0]`` in the whole run);
+    with ``u_every`` > 1 their channel carries its own instants. ``gains``: the arrays of
+    ``controller.gains`` when the caller has them (they are validated when built)."""
     n = t_log.shape[0]
-    kp, kv, gam, adapt, sigma = controller.gains.arrays()
-    gam_inv = np.linalg.inv(gam)
+    kp, kv, gam, adapt, sigma = controller.gains.arrays() if gains is None else gains
     eta_r = np.empty((n, 6))
     e_eta = np.empty((n, 6))
     v_err = np.empty((n, 6))
@@ -189,41 +421,31 @@ def speed_gradient_channels(
     u_err = np.empty((n, N_U))
     terms = np.empty((n, len(VDOT_TERMS)))
     mismatch = np.empty((n, 6))
-    phi = np.empty((N_U, 6))
-    r_nb = np.empty((3, 3))
-    frozen = adapt == 0.0
-    for i in range(n):
-        t = float(t_log[i])
-        ref = reference.derivatives(t)
-        eta, nu = x_log[i, :6], x_log[i, 6:12]
-        u = x_log[i, U_OFFSET : U_OFFSET + 36 * N_U].reshape(N_U, 6, 6)
-        vc_n = sig["vc_n"][i]
-        rotation_nb(eta[3], eta[4], eta[5], r_nb)
-        vc_true = np.concatenate([r_nb.T @ vc_n, np.zeros(3)])
-        vc_known = vc_true if controller.known_current else np.zeros(6)
-        err = errors_at(eta, nu, ref, kp, vc_known)
-        d_true = errors_at(eta, nu, ref, kp, vc_true)["d"]
-        e, ve = err["e_eta"], err["v_err"]
-        regressors(np.ascontiguousarray(nu), err["J"][2, :3].copy(), err["d"], ve, phi)
-        s = vehicle.structure(t)
-        du = u - ideal_matrices(s)
-        u_dot_star = ideal_matrix_rates(vehicle, t)
-        eta_r[i], e_eta[i], v_err[i] = ref[0], e, ve
-        q[i] = 0.5 * e @ e + 0.5 * ve @ s.M @ ve
-        u_err[i] = np.sqrt(np.einsum("kij,kij->k", du, du))
-        v_lyap[i] = q[i] + 0.5 * np.einsum("kji,kjl,kli->", du, gam_inv, du)
-        du_phi = np.einsum("kij,kj->ki", du, phi)  # (U_k - U_k*) phi_k
-        mismatch[i] = du_phi.sum(axis=0)
-        terms[i] = (
-            -e @ kp @ e,
-            -ve @ kv @ ve,
-            e[:3] @ vc_n - ve @ s.M @ (d_true - err["d"]),
-            ve @ sig["tau_c"][i],
-            ve @ (sig["tau_t"][i] - sig["tau_cmd"][i]),
-            float(np.sum(du_phi[frozen] @ ve)),
-            -float(np.sum(sigma[~frozen] * np.einsum("kij,kij->k", du, u)[~frozen])),
-            -float(np.einsum("kji,kjl,kli->", du, gam_inv, u_dot_star)),
-        )
+    _speed_gradient_monitor(
+        np.ascontiguousarray(t_log, dtype=float),
+        np.ascontiguousarray(x_log, dtype=float),
+        vehicle.schedule.arrays,
+        reference.arrays,
+        np.ascontiguousarray(kp),
+        np.ascontiguousarray(kv),
+        np.ascontiguousarray(np.linalg.inv(gam)),
+        np.ascontiguousarray(adapt, dtype=float),
+        np.ascontiguousarray(sigma, dtype=float),
+        bool(controller.known_current),
+        np.ascontiguousarray(sig["vc_n"]),
+        np.ascontiguousarray(sig["tau_c"]),
+        np.ascontiguousarray(sig["tau_t"]),
+        np.ascontiguousarray(sig["tau_cmd"]),
+        eta_r,
+        e_eta,
+        v_err,
+        q,
+        v_lyap,
+        u_err,
+        terms,
+        mismatch,
+    )
+    keep_u = (index0 + np.arange(n)) % u_every == 0
     return {
         "eta_r_n": Channel(eta_r, POSE_UNITS, ("pose",), "reference pose eta_r"),
         "eta_err": Channel(
@@ -233,10 +455,12 @@ def speed_gradient_channels(
             v_err, TWIST_UNITS, ("twist",), "velocity error v~ = v - J^-1 (eta_r' - K_p eta~)"
         ),
         "U": Channel(
-            x_log[:, U_OFFSET : U_OFFSET + 36 * N_U].reshape(n, N_U, 6, 6).copy(),
+            x_log[keep_u, U_OFFSET : U_OFFSET + 36 * N_U].reshape(-1, N_U, 6, 6).copy(),
             "SI",
             ("group", "row", "col"),
-            "controller matrices U_1..U_17, eq. (12)",
+            "controller matrices U_1..U_17, eq. (12)"
+            + ("" if u_every == 1 else f", at every {u_every}th log instant"),
+            time=None if u_every == 1 else t_log[keep_u].copy(),
         ),
         "Q": Channel(q, "J", (), "cost Q, eq. (8)"),
         "V": Channel(v_lyap, "J", (), "Lyapunov function V, eq. (14), U_k* from the plant"),

@@ -39,12 +39,17 @@ class Channel:
     dims : tuple of str
         Dimension names after ``time`` (each a key of :data:`DIMS` or a custom one).
     description : str
+    time : (m,) float, optional
+        The channel's own instants [s] when it is logged at a coarser rate than the
+        result (the adaptive matrices U at high log rates); None: the result's ``time``.
+        In the dataset its time dimension is ``time_<name>``.
     """
 
     data: np.ndarray
     units: str
     dims: tuple[str, ...] = ()
     description: str = ""
+    time: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -84,6 +89,11 @@ class SimulationResult:
     def __getitem__(self, name: str) -> np.ndarray:
         return self.channels[name].data
 
+    def time_of(self, name: str) -> np.ndarray:
+        """The instants of channel ``name`` (its own, or the result's)."""
+        own = self.channels[name].time
+        return self.time if own is None else own
+
     def to_xarray(self) -> xr.Dataset:
         """A self-describing dataset: one variable per channel, units and descriptions as
         attributes, component labels as coordinates, provenance in the global attributes."""
@@ -91,10 +101,16 @@ class SimulationResult:
         for name, labels in {**DIMS, **self.coords}.items():
             if any(name in ch.dims for ch in self.channels.values()):
                 coords[name] = (name, labels)
-        data_vars = {
-            name: (("time", *ch.dims), ch.data, {"units": ch.units, "description": ch.description})
-            for name, ch in self.channels.items()
-        }
+        data_vars = {}
+        for name, ch in self.channels.items():
+            tdim = "time" if ch.time is None else f"time_{name}"
+            if ch.time is not None:
+                coords[tdim] = (tdim, ch.time, {"units": "s"})
+            data_vars[name] = (
+                (tdim, *ch.dims),
+                ch.data,
+                {"units": ch.units, "description": ch.description},
+            )
         from auvtrack import __version__
 
         attrs = {
@@ -142,11 +158,13 @@ def from_xarray(ds: xr.Dataset) -> SimulationResult:
         for d in dims:
             if d not in DIMS:
                 custom[d] = [str(v) for v in ds[d].values]
+        tdim = str(var.dims[0])
         channels[str(name)] = Channel(
             data=np.asarray(var.values),
             units=str(var.attrs.get("units", "")),
             dims=dims,
             description=str(var.attrs.get("description", "")),
+            time=None if tdim == "time" else np.asarray(ds[tdim].values, dtype=float),
         )
     return SimulationResult(
         time=np.asarray(ds["time"].values, dtype=float),
