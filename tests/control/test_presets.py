@@ -236,7 +236,9 @@ def test_mission_regressors_are_those_of_exact_tracking(learning) -> None:
         jacobian_inv(eta, jinv)
         np.testing.assert_allclose(ph[6], jinv @ deta, rtol=1e-12, atol=1e-15)
         assert np.linalg.norm(ph[13, :3]) == pytest.approx(1.0, rel=1e-12)
-        assert np.all(ph[13, 3:] == 0.0) and np.all(ph[16] == 0.0)
+        assert np.all(ph[13, 3:] == 0.0)
+        # v~ = v - J^-1 eta_r' = 0 on the path, to the rounding of the two products
+        assert np.abs(ph[16]).max() <= 1e-15 * max(1.0, np.abs(ph[6]).max())
 
 
 # --- the learning preset on its mission -------------------------------------------------------
