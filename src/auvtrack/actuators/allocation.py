@@ -32,6 +32,10 @@ Kernels (numba) take the arrays of :meth:`Allocator.arrays`; the closed loop cal
 
     scale = allocate(tau_cmd_b, b_pinv, f_max, mode, f)
     tau_t_b = B @ f
+
+The numba kernels use ``error_model="numpy"``: a division by zero gives inf/nan instead of
+raising, so the closed-loop kernels that inline them keep no exception branch
+(:mod:`auvtrack.sim.loop`, "Cost").
 """
 
 from __future__ import annotations
@@ -305,7 +309,7 @@ class Allocator:
         return f, float(scale)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _saturate(f_out: np.ndarray, f_max: np.ndarray, sat_mode: int) -> float:
     """Apply the saturation in place; 1 / max(1, max_i |f_i| / f_max_i) for scale and clip."""
     n = f_out.shape[0]
@@ -335,7 +339,7 @@ def _saturate(f_out: np.ndarray, f_max: np.ndarray, sat_mode: int) -> float:
     return 1.0 / ratio
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def allocate(
     tau_b: np.ndarray, b_pinv: np.ndarray, f_max: np.ndarray, sat_mode: int, f_out: np.ndarray
 ) -> float:
@@ -376,7 +380,7 @@ def minimax_work_size(n: int, k: int) -> int:
     return 3 * n + k * k + 2 * k
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _peak(f: np.ndarray, f_max: np.ndarray) -> float:
     p = 0.0
     for i in range(f.shape[0]):
@@ -386,7 +390,7 @@ def _peak(f: np.ndarray, f_max: np.ndarray) -> float:
     return p
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def allocate_minimax(
     tau_b: np.ndarray,
     b_pinv: np.ndarray,

@@ -385,7 +385,7 @@ def _lti_block(
     return y0, y1, y2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def chain_rhs(
     z: np.ndarray,
     f_ideal: np.ndarray,
@@ -396,11 +396,14 @@ def chain_rhs(
     y_out: np.ndarray,
 ) -> None:
     """z' of all thruster chains into ``out``; per-thruster outputs into ``y_out`` (N_Y, n):
-    n_ideal, G3 n_ideal, n_r, true thrust f, armature voltage u_a, saturated (1/0)."""
+    n_ideal, G3 n_ideal, n_r, true thrust f, armature voltage u_a, saturated (1/0).
+
+    Two passes over the thrusters: the signal path (inverse (39), G3, load path, observer,
+    n_r), then the motors with their speed loops (:func:`auvtrack.actuators.motor.thruster_rhs`)
+    fed n_r from ``y_out``. A division by zero gives inf/nan (``error_model="numpy"``).
+    """
     p, flags, a3, b3, c3, d3, al, bl, cl, dl, ao, bo, co, kk, kx, kn2, n_max = ch
     n_thr = p.shape[0]
-    xd = np.empty(motor.N_STATES)
-    u = np.empty(2)
     for i in range(n_thr):
         o = i * N_CHAIN
         pi = p[i]
@@ -422,18 +425,19 @@ def chain_rhs(
             for k in range(N_OBS):
                 s += ao[i, j, k] * z[o + C_OBS + k]
             out[o + C_OBS + j] = s
-        n_r = e_c + y0 if flags[0] == 1.0 else n_id
-        u[motor.U_NR] = n_r
-        u[motor.U_VA] = va_true[i]
-        zp = z[o + C_PLANT : o + C_PLANT + motor.N_STATES]
-        motor.thruster_rhs(0.0, zp, u, pi, xd)
-        for j in range(motor.N_STATES):
-            out[o + C_PLANT + j] = xd[j]
-        u_c = motor.controller_voltage(zp, u, pi)
-        u_max = pi[motor.P_UMAX]
         y_out[Y_N_IDEAL, i] = n_id
         y_out[Y_G3N, i] = y0
-        y_out[Y_N_R, i] = n_r
+        y_out[Y_N_R, i] = e_c + y0 if flags[0] == 1.0 else n_id
+    u = np.empty(2)
+    for i in range(n_thr):
+        o = i * N_CHAIN
+        pi = p[i]
+        u[motor.U_NR] = y_out[Y_N_R, i]
+        u[motor.U_VA] = va_true[i]
+        zp = z[o + C_PLANT : o + C_PLANT + motor.N_STATES]
+        motor.thruster_rhs(0.0, zp, u, pi, out[o + C_PLANT : o + C_PLANT + motor.N_STATES])
+        u_c = motor.controller_voltage(zp, u, pi)
+        u_max = pi[motor.P_UMAX]
         y_out[Y_F, i] = static_thrust(zp[motor.X_N], va_true[i], pi[motor.P_K1], pi[motor.P_K2])
         y_out[Y_U_A, i] = min(max(u_c, -u_max), u_max)
         y_out[Y_SAT, i] = 1.0 if abs(u_c) > u_max else 0.0

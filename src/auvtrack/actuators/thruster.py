@@ -28,6 +28,10 @@ Saturation. A shaft-rate limit |n| <= n_max (default the bollard value n_max =
 sqrt(f_max / K1)) limits the thrust to [f_lo(v_a), f_hi(v_a)] with
 f_hi = max(0, K1 n_max^2 - K2 n_max v_a) and f_lo = min(0, -K1 n_max^2 - K2 n_max v_a)
 (:func:`thrust_limits`); f in that range has |n(f, v_a)| <= n_max.
+
+The numba kernels use ``error_model="numpy"``: a division by zero gives inf/nan instead of
+raising, so the closed-loop kernels that inline them keep no exception branch
+(:mod:`auvtrack.sim.loop`, "Cost").
 """
 
 from __future__ import annotations
@@ -173,7 +177,7 @@ def _broadcast(value: PerThruster, n: int, key: str) -> np.ndarray:
     return np.asarray(value, dtype=float)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def axial_inflow(
     nu_b: np.ndarray, positions: np.ndarray, directions: np.ndarray, out: np.ndarray
 ) -> None:
@@ -200,7 +204,7 @@ def axial_inflow(
         out[i] = directions[i, 0] * vx + directions[i, 1] * vy + directions[i, 2] * vz
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def static_thrust(n: float, v_a: float, k1: float, k2: float) -> float:
     """Thrust f = K1 |n| n - K2 |n| v_a of one thruster [N] (eq. (4)/(39)).
 
@@ -218,7 +222,7 @@ def static_thrust(n: float, v_a: float, k1: float, k2: float) -> float:
     return abs(n) * (k1 * n - k2 * v_a)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def static_inverse(f: float, v_a: float, k1: float, k2: float) -> float:
     """Shaft rate n [rad/s] with static_thrust(n, v_a, k1, k2) = f: the exact inverse of
     eq. (39), the solution of smallest |n| (sign of f; n = 0 at f = 0).
@@ -250,7 +254,7 @@ def static_inverse(f: float, v_a: float, k1: float, k2: float) -> float:
     return sgn * q / (abs(h) + root)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def static_thrust_all(
     n: np.ndarray, v_a: np.ndarray, k1: np.ndarray, k2: np.ndarray, f_out: np.ndarray
 ) -> None:
@@ -260,7 +264,7 @@ def static_thrust_all(
         f_out[i] = static_thrust(n[i], v_a[i], k1[i], k2[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def static_inverse_all(
     f: np.ndarray, v_a: np.ndarray, k1: np.ndarray, k2: np.ndarray, n_out: np.ndarray
 ) -> None:
@@ -270,7 +274,7 @@ def static_inverse_all(
         n_out[i] = static_inverse(f[i], v_a[i], k1[i], k2[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def thrust_limits(
     v_a: np.ndarray,
     k1: np.ndarray,
@@ -307,7 +311,7 @@ def thrust_limits(
         f_lo_out[i] = min(0.0, -m * (k1[i] * m + k2[i] * v_a[i]))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def saturated_inverse(f: float, v_a: float, k1: float, k2: float, n_max: float) -> float:
     """Shaft rate for thrust f with |n| <= n_max: the inverse of f clamped to
     [f_lo(v_a), f_hi(v_a)] (:func:`thrust_limits`), so static_thrust of the result is the

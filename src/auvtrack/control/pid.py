@@ -20,6 +20,9 @@ beyond the gains.
 
 :func:`matched_pid_gains` tunes it to the closed-loop bandwidth of a speed-gradient
 tuning (docs/controller.md, "Baselines").
+
+The ``*_ws`` kernels are the law as the closed loop runs it, with caller workspaces (no
+allocation); ``error_model="numpy"``: a division by zero gives inf/nan instead of raising.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ from numba import njit
 from pydantic import Field, field_validator
 
 from auvtrack.control.speed_gradient import Mat, SpeedGradientGains, _matrix
-from auvtrack.dynamics.kinematics import jacobian, jacobian_inv, wrap_angle
+from auvtrack.dynamics.kinematics import euler_trig, jacobian_inv_trig, jacobian_trig, wrap_angle
 from auvtrack.io.config import Frozen
 
 #: Integration time of :func:`matched_pid_gains` [s]: five times the slowest mode
@@ -141,7 +144,51 @@ def matched_pid_gains(
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def pid_control_ws(
+    eta: np.ndarray,
+    v: np.ndarray,
+    ref: np.ndarray,
+    z: np.ndarray,
+    kp: np.ndarray,
+    ki: np.ndarray,
+    kd: np.ndarray,
+    z_max: np.ndarray,
+    vc_b: np.ndarray,
+    jm: np.ndarray,
+    vec: np.ndarray,
+    e_eta: np.ndarray,
+    tau: np.ndarray,
+    z_dot: np.ndarray,
+) -> None:
+    """:func:`pid_control` without allocation: ``jm`` (6, 6) receives J(eta), ``vec``
+    (2, 6) eta~' and w_n."""
+    trig = euler_trig(eta[3], eta[4], eta[5])
+    jacobian_trig(trig, jm)
+    for i in range(6):
+        e_eta[i] = eta[i] - ref[0, i]
+    e_eta[5] = wrap_angle(e_eta[5])
+    e_dot, w = vec[0], vec[1]
+    for j in range(6):
+        ed = -ref[1, j]
+        for k in range(6):
+            ed += jm[j, k] * (v[k] + vc_b[k])
+        e_dot[j] = ed
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += kp[i, j] * e_eta[j] + ki[i, j] * z[j] + kd[i, j] * e_dot[j]
+        w[i] = s
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s -= jm[j, i] * w[j]
+        tau[i] = s
+        grows = e_eta[i] * z[i] > 0.0
+        z_dot[i] = 0.0 if (grows and abs(z[i]) >= z_max[i]) else e_eta[i]
+
+
+@njit(cache=True, error_model="numpy")
 def pid_control(
     eta: np.ndarray,
     v: np.ndarray,
@@ -172,30 +219,47 @@ def pid_control(
     e_eta, tau, z_dot : (6,)
         Receive eta~, tau_t (body frame [N, N m]) and z'.
     """
-    jm = np.empty((6, 6))
-    jacobian(eta, jm)
-    for i in range(6):
-        e_eta[i] = eta[i] - ref[0, i]
-    e_eta[5] = wrap_angle(e_eta[5])
-    w = np.empty(6)
-    for i in range(6):
-        s = 0.0
-        for j in range(6):
-            ed = -ref[1, j]
-            for k in range(6):
-                ed += jm[j, k] * (v[k] + vc_b[k])
-            s += kp[i, j] * e_eta[j] + ki[i, j] * z[j] + kd[i, j] * ed
-        w[i] = s
-    for i in range(6):
-        s = 0.0
-        for j in range(6):
-            s -= jm[j, i] * w[j]
-        tau[i] = s
-        grows = e_eta[i] * z[i] > 0.0
-        z_dot[i] = 0.0 if (grows and abs(z[i]) >= z_max[i]) else e_eta[i]
+    pid_control_ws(
+        eta,
+        v,
+        ref,
+        z,
+        kp,
+        ki,
+        kd,
+        z_max,
+        vc_b,
+        np.empty((6, 6)),
+        np.empty((2, 6)),
+        e_eta,
+        tau,
+        z_dot,
+    )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def pid_back_calculation_ws(
+    eta: np.ndarray,
+    deficit_b: np.ndarray,
+    ki_pinv: np.ndarray,
+    t_t: float,
+    jinv: np.ndarray,
+    z_dot: np.ndarray,
+) -> None:
+    """:func:`pid_back_calculation` without allocation (``jinv`` (6, 6) receives J^-1)."""
+    if not t_t < math.inf:
+        return
+    trig = euler_trig(eta[3], eta[4], eta[5])
+    jacobian_inv_trig(trig, jinv)
+    for i in range(6):
+        dw = 0.0
+        for j in range(6):
+            dw -= jinv[j, i] * deficit_b[j]
+        for k in range(6):
+            z_dot[k] -= ki_pinv[k, i] * dw / t_t
+
+
+@njit(cache=True, error_model="numpy")
 def pid_back_calculation(
     eta: np.ndarray, deficit_b: np.ndarray, ki_pinv: np.ndarray, t_t: float, z_dot: np.ndarray
 ) -> None:
@@ -205,16 +269,7 @@ def pid_back_calculation(
     it to the NED command space as dw = -J^-T dtau, the part of w the actuators did not
     deliver; the integrator is pulled back by K_i^+ dw / T_t.
     """
-    if not t_t < math.inf:
-        return
-    jinv = np.empty((6, 6))
-    jacobian_inv(eta, jinv)
-    for i in range(6):
-        dw = 0.0
-        for j in range(6):
-            dw -= jinv[j, i] * deficit_b[j]
-        for k in range(6):
-            z_dot[k] -= ki_pinv[k, i] * dw / t_t
+    pid_back_calculation_ws(eta, deficit_b, ki_pinv, t_t, np.empty((6, 6)), z_dot)
 
 
 class PID:

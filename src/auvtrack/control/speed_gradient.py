@@ -14,6 +14,15 @@ Adaptation (12):  U_k' = -Gamma_k (v~ phi_k^T + sigma_k U_k), sigma_k = 0 (the p
 The ideal matrices of the Lyapunov analysis (derivation note; the paper's (16)-(22) with
 its sign and factor errors corrected): U_i* = C_i, U_7* = D_l, U_{7+i}* = D_qi,
 U_14* = -B1, U_15* = -B2, U_16* = M, U_17* = M'/2. They are never used by the law.
+
+Kernels. :func:`speed_gradient_ws` is the law as the closed loop runs it: no allocation
+(the caller passes the workspaces of :func:`workspaces`), J, J^-1 and J' from one
+evaluation of the trigonometric functions, and Gamma_k v~ phi_k^T as a row scaling when
+Gamma_k is diagonal (every shipped preset; :func:`gamma_diagonal` tells which groups are),
+the full 6 x 6 product otherwise. :func:`speed_gradient` and :func:`tracking_errors` are the
+same computations with their workspaces allocated per call, for use outside the loop.
+``error_model="numpy"``: a division by zero gives inf/nan (reported by the engine as a
+non-finite state) instead of raising.
 """
 
 from __future__ import annotations
@@ -26,7 +35,13 @@ import numpy as np
 from numba import njit
 from pydantic import Field, field_validator
 
-from auvtrack.dynamics.kinematics import jacobian, jacobian_dot, jacobian_inv, wrap_angle
+from auvtrack.dynamics.kinematics import (
+    euler_trig,
+    jacobian_dot_trig,
+    jacobian_inv_trig,
+    jacobian_trig,
+    wrap_angle,
+)
 from auvtrack.dynamics.vehicle import Structure
 from auvtrack.io.config import Frozen, check_finite
 
@@ -132,7 +147,95 @@ def paper_gains() -> SpeedGradientGains:
     )
 
 
-@njit(cache=True)
+#: Rows of the vector workspace (N_VEC_WS, 6) of :func:`speed_gradient_ws`.
+WS_E_ETA, WS_V_VIRT, WS_V_ERR, WS_D = range(4)
+WS_TMP = 4  # 5 rows of scratch for :func:`tracking_errors`
+WS_PHI = 9  # the 17 regressors phi_k
+WS_GRAD = WS_PHI + N_U  # 6 rows: v~ phi_k^T + sigma_k U_k (non-diagonal Gamma_k)
+N_VEC_WS = WS_GRAD + 6
+#: Matrices of the matrix workspace (N_MAT_WS, 6, 6): J, J^-1, J'.
+WS_J, WS_JINV, WS_JDOT = range(3)
+N_MAT_WS = 3
+
+
+def workspaces() -> tuple[np.ndarray, np.ndarray]:
+    """The workspaces of :func:`speed_gradient_ws`: vectors (N_VEC_WS, 6) and matrices
+    (N_MAT_WS, 6, 6)."""
+    return np.zeros((N_VEC_WS, 6)), np.zeros((N_MAT_WS, 6, 6))
+
+
+def gamma_diagonal(gamma: np.ndarray) -> np.ndarray:
+    """1.0 for each Gamma_k (17, 6, 6) that is diagonal, 0.0 otherwise (the ``gamma_diag``
+    argument of :func:`speed_gradient_ws`)."""
+    g = np.asarray(gamma, dtype=float)
+    off = g * (1.0 - np.eye(6))
+    return np.array([0.0 if np.any(off[k] != 0.0) else 1.0 for k in range(g.shape[0])])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _tracking_errors(
+    eta: np.ndarray,
+    v: np.ndarray,
+    ref: np.ndarray,
+    kp: np.ndarray,
+    vc_b: np.ndarray,
+    e_eta: np.ndarray,
+    v_virt: np.ndarray,
+    v_err: np.ndarray,
+    d: np.ndarray,
+    jm: np.ndarray,
+    jinv: np.ndarray,
+    jd: np.ndarray,
+    tmp: np.ndarray,
+) -> None:
+    """:func:`tracking_errors` into caller workspaces: J^-1 and J' (6, 6) into ``jinv``,
+    ``jd``; ``tmp`` (5, 6) scratch (w, eta', eta~', J' v_virt, eta_r'' - K_p eta~')."""
+    for i in range(6):
+        e_eta[i] = eta[i] - ref[0, i]
+    e_eta[5] = wrap_angle(e_eta[5])
+    trig = euler_trig(eta[3], eta[4], eta[5])
+    jacobian_trig(trig, jm)
+    jacobian_inv_trig(trig, jinv)
+    w, eta_dot, e_eta_dot, jd_vv, acc = tmp[0], tmp[1], tmp[2], tmp[3], tmp[4]
+    # w = eta_r' - K_p eta~,  v_virt = J^-1 w  (10)
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += kp[i, j] * e_eta[j]
+        w[i] = ref[1, i] - s
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += jinv[i, j] * w[j]
+        v_virt[i] = s
+    # eta' = J (v + v_c),  eta~' = eta' - eta_r'
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += jm[i, j] * (v[j] + vc_b[j])
+        eta_dot[i] = s
+        e_eta_dot[i] = s - ref[1, i]
+    jacobian_dot_trig(trig, eta_dot, jd)
+    # d = -J^-1 J' v_virt + J^-1 (eta_r'' - K_p eta~')
+    for i in range(6):
+        s = 0.0
+        q = 0.0
+        for j in range(6):
+            s += jd[i, j] * v_virt[j]
+            q += kp[i, j] * e_eta_dot[j]
+        jd_vv[i] = s
+        acc[i] = ref[2, i] - q
+    for i in range(6):
+        s = 0.0
+        q = 0.0
+        for j in range(6):
+            s += jinv[i, j] * jd_vv[j]
+            q += jinv[i, j] * acc[j]
+        d[i] = -s + q
+        v_err[i] = v[i] - v_virt[i]
+
+
+@njit(cache=True, error_model="numpy")
 def tracking_errors(
     eta: np.ndarray,
     v: np.ndarray,
@@ -158,30 +261,16 @@ def tracking_errors(
         Body-frame current known to the controller (zeros: unknown); it enters only through
         eta' = J (v + v_c) in d.
     """
-    for i in range(6):
-        e_eta[i] = eta[i] - ref[0, i]
-    e_eta[5] = wrap_angle(e_eta[5])
-    jacobian(eta, jm)
-    jinv = np.empty((6, 6))
-    jacobian_inv(eta, jinv)
-    w = ref[1] - kp @ e_eta
-    vv = jinv @ w
-    eta_dot = jm @ (v + vc_b)
-    jd = np.empty((6, 6))
-    jacobian_dot(eta, eta_dot, jd)
-    e_eta_dot = eta_dot - ref[1]
-    dd = -jinv @ (jd @ vv) + jinv @ (ref[2] - kp @ e_eta_dot)
-    for i in range(6):
-        v_virt[i] = vv[i]
-        v_err[i] = v[i] - vv[i]
-        d[i] = dd[i]
+    mats = np.empty((2, 6, 6))
+    tmp = np.empty((5, 6))
+    _tracking_errors(eta, v, ref, kp, vc_b, e_eta, v_virt, v_err, d, jm, mats[0], mats[1], tmp)
 
 
-@njit(cache=True)
-def regressors(
+@njit(cache=True, error_model="numpy", inline="always")
+def _regressors(
     v: np.ndarray, k: np.ndarray, d: np.ndarray, v_err: np.ndarray, phi: np.ndarray
 ) -> None:
-    """The 17 regressors phi_k of eq. (11) as rows of ``phi`` (17, 6); k = R_nb^T e_z."""
+    """:func:`regressors`, inlined into :func:`speed_gradient_ws`."""
     for i in range(6):
         for j in range(6):
             phi[i, j] = v[i] * v[j]
@@ -196,7 +285,111 @@ def regressors(
         phi[14, 3 + i] = k[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def regressors(
+    v: np.ndarray, k: np.ndarray, d: np.ndarray, v_err: np.ndarray, phi: np.ndarray
+) -> None:
+    """The 17 regressors phi_k of eq. (11) as rows of ``phi`` (17, 6); k = R_nb^T e_z."""
+    _regressors(v, k, d, v_err, phi)
+
+
+@njit(cache=True, error_model="numpy")
+def speed_gradient_ws(
+    eta: np.ndarray,
+    v: np.ndarray,
+    ref: np.ndarray,
+    u: np.ndarray,
+    kp: np.ndarray,
+    kv: np.ndarray,
+    gamma: np.ndarray,
+    gamma_diag: np.ndarray,
+    adapt: np.ndarray,
+    sigma: np.ndarray,
+    vc_b: np.ndarray,
+    vec: np.ndarray,
+    mat: np.ndarray,
+    tau: np.ndarray,
+    u_dot: np.ndarray,
+) -> None:
+    """:func:`speed_gradient` without allocation, with a fast path for diagonal Gamma_k.
+
+    Parameters
+    ----------
+    gamma_diag : (17,)
+        1.0 where Gamma_k is diagonal (:func:`gamma_diagonal`): then
+        Gamma_k (v~ phi_k^T + sigma_k U_k) is row i scaled by Gamma_k[i, i] (the same
+        numbers as the full product, whose other terms are exact zeros; with a non-finite
+        v~ or U_k fewer entries of U_k' are nan, as 0 * inf is not formed, and they are
+        still non-finite).
+    vec, mat : (N_VEC_WS, 6), (N_MAT_WS, 6, 6)
+        Workspaces (:func:`workspaces`); on return they hold eta~, v_virt, v~, d and the
+        regressors (rows ``WS_*``), J, J^-1 and J' (``WS_J``, ``WS_JINV``, ``WS_JDOT``).
+    Other parameters as :func:`speed_gradient`.
+    """
+    e_eta, v_err, d = vec[WS_E_ETA], vec[WS_V_ERR], vec[WS_D]
+    jm = mat[WS_J]
+    phi = vec[WS_PHI : WS_PHI + N_U]
+    _tracking_errors(
+        eta,
+        v,
+        ref,
+        kp,
+        vc_b,
+        e_eta,
+        vec[WS_V_VIRT],
+        v_err,
+        d,
+        jm,
+        mat[WS_JINV],
+        mat[WS_JDOT],
+        vec[WS_TMP : WS_TMP + 5],
+    )
+    # k = R_nb^T e_z is the third row of R_nb (upper-left block of J)
+    _regressors(v, jm[2, 0:3], d, v_err, phi)
+    # tau = -K_v v~ - J^T eta~ + sum_k U_k phi_k  (11)
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s -= kv[i, j] * v_err[j] + jm[j, i] * e_eta[j]
+        tau[i] = s
+    for g in range(N_U):
+        base = 36 * g
+        sg = sigma[g]
+        if adapt[g] != 0.0 and gamma_diag[g] != 0.0:
+            # U_k phi_k and U_k' = -Gamma_k (v~ phi_k^T + sigma_k U_k)  (12) in one pass
+            for i in range(6):
+                gi = gamma[g, i, i]
+                ei = v_err[i]
+                s = 0.0
+                for j in range(6):
+                    m = base + 6 * i + j
+                    um = u[m]
+                    s += um * phi[g, j]
+                    u_dot[m] = -(gi * (ei * phi[g, j] + sg * um))
+                tau[i] += s
+            continue
+        for i in range(6):
+            s = 0.0
+            for j in range(6):
+                s += u[base + 6 * i + j] * phi[g, j]
+            tau[i] += s
+        if adapt[g] == 0.0:
+            for i in range(36):
+                u_dot[base + i] = 0.0
+            continue
+        grad = vec[WS_GRAD : WS_GRAD + 6]
+        for i in range(6):
+            for j in range(6):
+                grad[i, j] = v_err[i] * phi[g, j] + sg * u[base + 6 * i + j]
+        for i in range(6):
+            for j in range(6):
+                s = 0.0
+                for m in range(6):
+                    s += gamma[g, i, m] * grad[m, j]
+                u_dot[base + 6 * i + j] = -s
+
+
+@njit(cache=True, error_model="numpy")
 def speed_gradient(
     eta: np.ndarray,
     v: np.ndarray,
@@ -223,43 +416,18 @@ def speed_gradient(
     u_dot : (17 * 36,)
         Receives U'.
     """
-    e_eta = np.empty(6)
-    v_virt = np.empty(6)
-    v_err = np.empty(6)
-    d = np.empty(6)
-    jm = np.empty((6, 6))
-    tracking_errors(eta, v, ref, kp, vc_b, e_eta, v_virt, v_err, d, jm)
-    k = np.empty(3)
-    for i in range(3):
-        k[i] = jm[2, i]
-    phi = np.empty((17, 6))
-    regressors(v, k, d, v_err, phi)
-    for i in range(6):
-        s = 0.0
-        for j in range(6):
-            s -= kv[i, j] * v_err[j] + jm[j, i] * e_eta[j]
-        tau[i] = s
-    grad = np.empty((6, 6))
-    for g in range(17):
-        base = 36 * g
-        for i in range(6):
-            s = 0.0
-            for j in range(6):
-                s += u[base + 6 * i + j] * phi[g, j]
-            tau[i] += s
-        if adapt[g] == 0.0:
-            for i in range(36):
-                u_dot[base + i] = 0.0
-            continue
+    n_u = gamma.shape[0]
+    gamma_diag = np.ones(n_u)
+    for g in range(n_u):
         for i in range(6):
             for j in range(6):
-                grad[i, j] = v_err[i] * phi[g, j] + sigma[g] * u[base + 6 * i + j]
-        for i in range(6):
-            for j in range(6):
-                s = 0.0
-                for m in range(6):
-                    s += gamma[g, i, m] * grad[m, j]
-                u_dot[base + 6 * i + j] = -s
+                if i != j and gamma[g, i, j] != 0.0:
+                    gamma_diag[g] = 0.0
+    vec = np.empty((N_VEC_WS, 6))
+    mat = np.empty((N_MAT_WS, 6, 6))
+    speed_gradient_ws(
+        eta, v, ref, u, kp, kv, gamma, gamma_diag, adapt, sigma, vc_b, vec, mat, tau, u_dot
+    )
 
 
 def ideal_matrices(s: Structure) -> np.ndarray:

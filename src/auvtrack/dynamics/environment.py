@@ -14,6 +14,10 @@ wrench (the cable force) to a new value at an instant, as a step or a linear ram
 compile exactly to the piecewise-linear representations the numba kernels evaluate (the
 knot table of :func:`current_at`, the terms of :mod:`auvtrack.dynamics.schedules`), and
 their instants are breakpoints at which the integrators stop.
+
+The numba kernels use ``error_model="numpy"``: a division by zero gives inf/nan instead of
+raising, so the closed-loop kernels that inline them keep no exception branch
+(:mod:`auvtrack.sim.loop`, "Cost").
 """
 
 from __future__ import annotations
@@ -192,7 +196,7 @@ class CurrentTable:
         return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def current_at(t: float, grid: np.ndarray, values: np.ndarray, out: np.ndarray) -> None:
     """Linear interpolation of the current table at t, held beyond its ends.
 

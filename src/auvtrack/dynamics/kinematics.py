@@ -6,7 +6,14 @@ R_nb = Rz(psi) Ry(theta) Rx(phi) (body to NED) and T mapping body angular rates 
 angle rates. T is singular at theta = +-pi/2.
 
 All functions are numba-compiled, pure, and write into caller-provided arrays where they
-produce matrices, so the simulation kernels can call them without allocating.
+produce matrices, so the simulation kernels can call them without allocating. The
+``*_trig`` variants take the trigonometric functions of the angles (:func:`euler_trig`)
+instead of the angles, so a kernel that needs several of these matrices at one attitude
+evaluates them once;
+they are inlined into their callers (``inline="always"``: a call that is not inlined costs
+the caller reference-count updates of its arrays, see :mod:`auvtrack.sim.loop`).
+They use ``error_model="numpy"``: a division by zero (T at theta = +-pi/2 exactly) gives
+inf/nan, which the engine reports as a non-finite state, instead of raising.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ from numba import njit
 PI = math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def wrap_angle(a: float) -> float:
     """Wrap an angle to (-pi, pi] [rad]."""
     w = a - 2.0 * PI * math.ceil((a - PI) / (2.0 * PI))
@@ -31,7 +38,22 @@ def wrap_angle(a: float) -> float:
     return w
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
+def euler_trig(phi: float, theta: float, psi: float) -> tuple[float, ...]:
+    """(cos phi, sin phi, cos theta, sin theta, tan theta, cos psi, sin psi): the argument
+    ``trig`` of the ``*_trig`` functions."""
+    return (
+        math.cos(phi),
+        math.sin(phi),
+        math.cos(theta),
+        math.sin(theta),
+        math.tan(theta),
+        math.cos(psi),
+        math.sin(psi),
+    )
+
+
+@njit(cache=True, error_model="numpy")
 def rotation_nb(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
     """R_nb(Theta) = Rz(psi) Ry(theta) Rx(phi), body to NED (Fossen 2021, eq. 2.18).
 
@@ -42,9 +64,13 @@ def rotation_nb(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
     out : (3, 3) float array
         Receives R_nb.
     """
-    cphi, sphi = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
-    cpsi, spsi = math.cos(psi), math.sin(psi)
+    rotation_nb_trig(euler_trig(phi, theta, psi), out)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def rotation_nb_trig(trig: tuple[float, ...], out: np.ndarray) -> None:
+    """:func:`rotation_nb` from :func:`euler_trig`; ``out`` (3, 3)."""
+    cphi, sphi, cth, sth, _, cpsi, spsi = trig
     out[0, 0] = cpsi * cth
     out[0, 1] = -spsi * cphi + cpsi * sth * sphi
     out[0, 2] = spsi * sphi + cpsi * cphi * sth
@@ -56,11 +82,16 @@ def rotation_nb(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
     out[2, 2] = cth * cphi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def euler_rate_matrix(phi: float, theta: float, out: np.ndarray) -> None:
     """T(Theta): Theta' = T omega_b (Fossen 2021, eq. 2.41). Singular at theta = +-pi/2."""
-    cphi, sphi = math.cos(phi), math.sin(phi)
-    cth, tth = math.cos(theta), math.tan(theta)
+    euler_rate_matrix_trig(euler_trig(phi, theta, 0.0), out)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def euler_rate_matrix_trig(trig: tuple[float, ...], out: np.ndarray) -> None:
+    """:func:`euler_rate_matrix` from :func:`euler_trig`; ``out`` (3, 3)."""
+    cphi, sphi, cth, _, tth, _, _ = trig
     out[0, 0] = 1.0
     out[0, 1] = sphi * tth
     out[0, 2] = cphi * tth
@@ -72,11 +103,16 @@ def euler_rate_matrix(phi: float, theta: float, out: np.ndarray) -> None:
     out[2, 2] = cphi / cth
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def euler_rate_matrix_inv(phi: float, theta: float, out: np.ndarray) -> None:
     """T^-1(Theta): omega_b = T^-1 Theta' (Fossen 2021, eq. 2.42); defined for all angles."""
-    cphi, sphi = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
+    euler_rate_matrix_inv_trig(euler_trig(phi, theta, 0.0), out)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def euler_rate_matrix_inv_trig(trig: tuple[float, ...], out: np.ndarray) -> None:
+    """:func:`euler_rate_matrix_inv` from :func:`euler_trig`; ``out`` (3, 3)."""
+    cphi, sphi, cth, sth, _, _, _ = trig
     out[0, 0] = 1.0
     out[0, 1] = 0.0
     out[0, 2] = -sth
@@ -88,61 +124,73 @@ def euler_rate_matrix_inv(phi: float, theta: float, out: np.ndarray) -> None:
     out[2, 2] = cth * cphi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def jacobian(eta: np.ndarray, out: np.ndarray) -> None:
     """J(eta) = blockdiag(R_nb, T), (6, 6) (paper eq. (2))."""
+    jacobian_trig(euler_trig(eta[3], eta[4], eta[5]), out)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def jacobian_trig(trig: tuple[float, ...], out: np.ndarray) -> None:
+    """:func:`jacobian` from :func:`euler_trig`; ``out`` (6, 6)."""
     for i in range(6):
         for j in range(6):
             out[i, j] = 0.0
-    rotation_nb(eta[3], eta[4], eta[5], out[0:3, 0:3])
-    euler_rate_matrix(eta[3], eta[4], out[3:6, 3:6])
+    rotation_nb_trig(trig, out[0:3, 0:3])
+    euler_rate_matrix_trig(trig, out[3:6, 3:6])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def jacobian_inv(eta: np.ndarray, out: np.ndarray) -> None:
     """J^-1(eta) = blockdiag(R_nb^T, T^-1), (6, 6)."""
+    jacobian_inv_trig(euler_trig(eta[3], eta[4], eta[5]), out)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def jacobian_inv_trig(trig: tuple[float, ...], out: np.ndarray) -> None:
+    """:func:`jacobian_inv` from :func:`euler_trig`; ``out`` (6, 6)."""
     for i in range(6):
         for j in range(6):
             out[i, j] = 0.0
-    r = np.empty((3, 3))
-    rotation_nb(eta[3], eta[4], eta[5], r)
+    # R_nb into the lower-left block (zero in J^-1) as scratch, then its transpose
+    rotation_nb_trig(trig, out[3:6, 0:3])
     for i in range(3):
         for j in range(3):
-            out[i, j] = r[j, i]
-    euler_rate_matrix_inv(eta[3], eta[4], out[3:6, 3:6])
+            out[i, j] = out[3 + j, i]
+            out[3 + j, i] = 0.0
+    euler_rate_matrix_inv_trig(trig, out[3:6, 3:6])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def jacobian_dot(eta: np.ndarray, eta_dot: np.ndarray, out: np.ndarray) -> None:
     """dJ/dt along a motion with Euler-angle rates eta_dot[3:6], closed form, (6, 6).
 
     R' = R S(omega) with omega = T^-1(Theta) Theta' (Fossen 2021, eq. 2.56), and T' from the
     partial derivatives of T with respect to phi and theta.
     """
-    phi, theta, psi = eta[3], eta[4], eta[5]
-    dphi, dth = eta_dot[3], eta_dot[4]
+    jacobian_dot_trig(euler_trig(eta[3], eta[4], eta[5]), eta_dot, out)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def jacobian_dot_trig(trig: tuple[float, ...], eta_dot: np.ndarray, out: np.ndarray) -> None:
+    """:func:`jacobian_dot` from :func:`euler_trig`; ``out`` (6, 6)."""
+    cphi, sphi, cth, sth, _, _, _ = trig
+    dphi, dth, dpsi = eta_dot[3], eta_dot[4], eta_dot[5]
     for i in range(6):
         for j in range(6):
             out[i, j] = 0.0
-    r = np.empty((3, 3))
-    rotation_nb(phi, theta, psi, r)
-    tinv = np.empty((3, 3))
-    euler_rate_matrix_inv(phi, theta, tinv)
-    w = tinv @ eta_dot[3:6]
-    # R S(w): column j of S(w) is w x e_j
-    s = np.zeros((3, 3))
-    s[0, 1] = -w[2]
-    s[0, 2] = w[1]
-    s[1, 0] = w[2]
-    s[1, 2] = -w[0]
-    s[2, 0] = -w[1]
-    s[2, 1] = w[0]
-    rd = r @ s
+    # omega = T^-1 Theta' (the rows of euler_rate_matrix_inv)
+    w0 = dphi - sth * dpsi
+    w1 = cphi * dth + cth * sphi * dpsi
+    w2 = -sphi * dth + cth * cphi * dpsi
+    # R into the upper-left block, then each row times S(w) in place (row i of R S(w) is
+    # R[i] x w, as column j of S(w) is w x e_j)
+    rotation_nb_trig(trig, out[0:3, 0:3])
     for i in range(3):
-        for j in range(3):
-            out[i, j] = rd[i, j]
-    cphi, sphi = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
+        r0, r1, r2 = out[i, 0], out[i, 1], out[i, 2]
+        out[i, 0] = r1 * w2 - r2 * w1
+        out[i, 1] = -r0 * w2 + r2 * w0
+        out[i, 2] = r0 * w1 - r1 * w0
     tth = sth / cth
     sec2 = 1.0 / (cth * cth)
     # d/dt of T entries
@@ -157,7 +205,7 @@ def jacobian_dot(eta: np.ndarray, eta_dot: np.ndarray, out: np.ndarray) -> None:
     out[5, 5] = -sphi / cth * dphi + cphi * sth * sec2 * dth
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rotation_from_quaternion(q: np.ndarray, out: np.ndarray) -> None:
     """R_nb(q) for q = [eta, eps1, eps2, eps3] (scalar first), normalised first
     (Fossen 2021, eq. 2.72)."""
@@ -174,7 +222,7 @@ def rotation_from_quaternion(q: np.ndarray, out: np.ndarray) -> None:
     out[2, 2] = 1.0 - 2.0 * (e1 * e1 + e2 * e2)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def quaternion_rate(q: np.ndarray, w: np.ndarray, gamma: float, out: np.ndarray) -> None:
     """q' = 1/2 T_q(q) omega + gamma/2 (1 - q^T q) q (Fossen 2021, eqs. 2.82 and 2.95)."""
     e0, e1, e2, e3 = q[0], q[1], q[2], q[3]
@@ -185,7 +233,7 @@ def quaternion_rate(q: np.ndarray, w: np.ndarray, gamma: float, out: np.ndarray)
     out[3] = 0.5 * (-e2 * w[0] + e1 * w[1] + e0 * w[2]) + corr * e3
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def euler_from_quaternion(q: np.ndarray, out: np.ndarray) -> None:
     """Euler angles zyx [phi, theta, psi] of the rotation of q (Fossen 2021, eq. 2.86)."""
     r = np.empty((3, 3))
@@ -197,7 +245,7 @@ def euler_from_quaternion(q: np.ndarray, out: np.ndarray) -> None:
     out[2] = math.atan2(r[1, 0], r[0, 0])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def quaternion_from_euler(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
     """Unit quaternion [eta, eps1, eps2, eps3] of Rz(psi) Ry(theta) Rx(phi)."""
     cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)

@@ -28,6 +28,15 @@ C(v) = [[0, -S(M11 v1 + M12 v2)], [-S(M11 v1 + M12 v2), -S(M21 v1 + M22 v2)]], w
 skew-symmetric and linear in v, so C(v) = sum_i v_i C_i with C_i = C(e_i). Restoring
 force on the right-hand side (derivation note): with k = R_nb^T e_z,
 g = [(W - B_f) k; (g h - B_f r_b) x k], W = m g.
+
+Kernels. :func:`plant_rhs_euler_ws` and :func:`plant_rhs_quaternion_ws` are the right-hand
+sides as the closed loop runs them: p(t) already evaluated, no allocation (the caller passes
+the workspace of :func:`plant_workspace`). :func:`plant_rhs_euler`,
+:func:`plant_rhs_quaternion` and :func:`acceleration` are the same computations with the
+schedule evaluated and the workspace allocated per call. The small kernels they call are inlined
+(``inline="always"``, see :mod:`auvtrack.sim.loop` on the cost of calls).
+``error_model="numpy"``: a division by zero gives inf/nan (reported by the engine as a
+non-finite state) instead of raising.
 """
 
 from __future__ import annotations
@@ -38,10 +47,10 @@ import numpy as np
 from numba import njit
 
 from auvtrack.dynamics.kinematics import (
-    euler_rate_matrix,
+    euler_trig,
+    jacobian_trig,
     quaternion_rate,
     rotation_from_quaternion,
-    rotation_nb,
 )
 from auvtrack.dynamics.schedules import schedule_value
 
@@ -59,8 +68,23 @@ N_P = 306
 #: Quaternion normalisation gain gamma of Fossen 2021, eq. 2.95 [1/s].
 QUATERNION_GAIN = 10.0
 
+#: The plant workspace (N_PLANT_WS, 6, 6): J(eta) (quaternions: R_nb in its upper-left
+#: block), M(t), the M last factored and its Cholesky factor, and vectors as the rows of
+#: the last matrix.
+PW_J, PW_M, PW_M_FACTORED, PW_CHOL, PW_VEC = range(5)
+N_PLANT_WS = 5
+#: Rows of ws[PW_VEC]: k = R_nb^T e_z (first 3 entries), tau_t + tau_c, F of (1), and the
+#: three rows of the workspace of :func:`generalized_forces`.
+PV_K, PV_TAU, PV_F, PV_GF = 0, 1, 2, 3
 
-@njit(cache=True)
+
+def plant_workspace() -> np.ndarray:
+    """The workspace of :func:`plant_rhs_euler_ws` and :func:`plant_rhs_quaternion_ws`
+    (no M factored yet: nan)."""
+    return np.full((N_PLANT_WS, 6, 6), math.nan)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def mass_matrix(p: np.ndarray, out: np.ndarray) -> None:
     """M = M_RB + M_A (6, 6) from the packed parameters ``p`` (linear in p)."""
     m = p[P_M]
@@ -89,7 +113,7 @@ def mass_matrix(p: np.ndarray, out: np.ndarray) -> None:
             out[3 + i, 3 + j] += p[P_IO + 3 * i + j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _momenta(p: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
     """a = M v (the generalised momentum), the argument of the Kirchhoff form."""
     m = p[P_M]
@@ -111,7 +135,7 @@ def _momenta(p: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
             a[3 + i] += p[P_IO + 3 * i + j] * v[3 + j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def coriolis_matrix(p: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
     """C(v) (6, 6) of M = M_RB + M_A in Kirchhoff form (skew-symmetric, linear in v)."""
     a = np.empty(6)
@@ -130,7 +154,7 @@ def coriolis_matrix(p: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
         out[blk_r + 2, blk_c + 1] = -x
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def coriolis_times(p: np.ndarray, v: np.ndarray, a: np.ndarray, out: np.ndarray) -> None:
     """C(v) v without forming C: [a1 x ... ] with a = M v (``a`` is workspace)."""
     _momenta(p, v, a)
@@ -144,7 +168,7 @@ def coriolis_times(p: np.ndarray, v: np.ndarray, a: np.ndarray, out: np.ndarray)
     out[5] = -(a[0] * v[1] - a[1] * v[0]) - (a[3] * v[4] - a[4] * v[3])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def damping_times(p: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
     """D(|v|) v without forming D."""
     for i in range(6):
@@ -164,7 +188,7 @@ def damping_times(p: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
             out[i] += av * s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def restoring(p: np.ndarray, k: np.ndarray, out: np.ndarray) -> None:
     """g = [(W - B_f) k; (g h - B_f r_b) x k] with k = R_nb^T e_z (right-hand side of (1))."""
     grav = p[P_G]
@@ -180,7 +204,7 @@ def restoring(p: np.ndarray, k: np.ndarray, out: np.ndarray) -> None:
     out[5] = mx * k[1] - my * k[0]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def restoring_split(p: np.ndarray, b1: np.ndarray, b2: np.ndarray) -> None:
     """B1 = blockdiag((W - B_f) I3, 0), B2 = blockdiag(0, S(g h - B_f r_b)) (derivation note)."""
     grav = p[P_G]
@@ -202,12 +226,10 @@ def restoring_split(p: np.ndarray, b1: np.ndarray, b2: np.ndarray) -> None:
     b2[5, 4] = mx
 
 
-@njit(cache=True)
-def solve_spd6(a: np.ndarray, b: np.ndarray, work: np.ndarray, out: np.ndarray) -> bool:
-    """Solve a x = b for symmetric positive definite (6, 6) ``a`` by Cholesky.
-
-    ``work`` is a (6, 6) scratch array. Returns False if ``a`` is not positive definite.
-    """
+@njit(cache=True, error_model="numpy", inline="always")
+def cholesky6(a: np.ndarray, work: np.ndarray) -> bool:
+    """Cholesky factor L (lower triangle of ``work`` (6, 6)) of symmetric positive definite
+    (6, 6) ``a`` = L L^T; False (``work`` undefined) if ``a`` is not positive definite."""
     n = 6
     for i in range(n):
         for j in range(i + 1):
@@ -220,6 +242,13 @@ def solve_spd6(a: np.ndarray, b: np.ndarray, work: np.ndarray, out: np.ndarray) 
                 work[i, i] = math.sqrt(s)
             else:
                 work[i, j] = s / work[j, j]
+    return True
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def cholesky_solve6(work: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """x = (L L^T)^-1 b into ``out`` with L from :func:`cholesky6` in ``work``."""
+    n = 6
     for i in range(n):
         s = b[i]
         for k in range(i):
@@ -230,10 +259,21 @@ def solve_spd6(a: np.ndarray, b: np.ndarray, work: np.ndarray, out: np.ndarray) 
         for k in range(i + 1, n):
             s -= work[k, i] * out[k]
         out[i] = s / work[i, i]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def solve_spd6(a: np.ndarray, b: np.ndarray, work: np.ndarray, out: np.ndarray) -> bool:
+    """Solve a x = b for symmetric positive definite (6, 6) ``a`` by Cholesky.
+
+    ``work`` is a (6, 6) scratch array. Returns False if ``a`` is not positive definite.
+    """
+    if not cholesky6(a, work):
+        return False
+    cholesky_solve6(work, b, out)
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def generalized_forces(
     p: np.ndarray, k: np.ndarray, v: np.ndarray, tau: np.ndarray, ws: np.ndarray, out: np.ndarray
 ) -> None:
@@ -248,21 +288,80 @@ def generalized_forces(
         out[i] += tau[i] - ws[1, i] - ws[2, i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
+def _acceleration(
+    p: np.ndarray, k: np.ndarray, v: np.ndarray, tau: np.ndarray, ws: np.ndarray, out: np.ndarray
+) -> bool:
+    """:func:`acceleration` with the plant workspace ``ws`` (N_PLANT_WS, 6, 6).
+
+    The Cholesky factor of M(t) is kept in ``ws`` with the M it factors: it is computed
+    again only when M changes (the same numbers either way; the parameters are constant
+    over most segments). A workspace from :func:`plant_workspace` starts with M = nan, so
+    the first call factors.
+    """
+    vec = ws[PW_VEC]
+    f = vec[PV_F]
+    generalized_forces(p, k, v, tau, vec[PV_GF : PV_GF + 3], f)
+    mm, m_factored, chol = ws[PW_M], ws[PW_M_FACTORED], ws[PW_CHOL]
+    mass_matrix(p, mm)
+    same = True
+    for i in range(6):
+        for j in range(6):
+            if mm[i, j] != m_factored[i, j]:  # nan never compares equal
+                same = False
+    if not same:
+        if not cholesky6(mm, chol):
+            m_factored[0, 0] = math.nan
+            return False
+        for i in range(6):
+            for j in range(6):
+                m_factored[i, j] = mm[i, j]
+    cholesky_solve6(chol, f, out)
+    return True
+
+
+@njit(cache=True, error_model="numpy")
 def acceleration(
     p: np.ndarray, k: np.ndarray, v: np.ndarray, tau: np.ndarray, out: np.ndarray
 ) -> bool:
     """v' = M^-1 F (paper eq. (1)); returns False if M(t) is not positive definite."""
-    ws = np.empty((3, 6))
-    f = np.empty(6)
-    generalized_forces(p, k, v, tau, ws, f)
-    mm = np.empty((6, 6))
-    mass_matrix(p, mm)
-    work = np.empty((6, 6))
-    return solve_spd6(mm, f, work, out)
+    return _acceleration(p, k, v, tau, np.full((N_PLANT_WS, 6, 6), np.nan), out)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def plant_rhs_euler_ws(
+    x: np.ndarray,
+    tau_t: np.ndarray,
+    tau_c: np.ndarray,
+    vc_n: np.ndarray,
+    p: np.ndarray,
+    ws: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """:func:`plant_rhs_euler` at the parameters ``p`` = p(t), with the plant workspace
+    ``ws`` (:func:`plant_workspace`); no allocation."""
+    jm = ws[PW_J]
+    trig = euler_trig(x[3], x[4], x[5])
+    jacobian_trig(trig, jm)
+    for i in range(3):
+        s = vc_n[i]
+        for j in range(3):
+            s += jm[i, j] * x[6 + j]
+        out[i] = s
+        s = 0.0
+        for j in range(3):
+            s += jm[3 + i, 3 + j] * x[9 + j]
+        out[3 + i] = s
+    vec = ws[PW_VEC]
+    k, tau = vec[PV_K, 0:3], vec[PV_TAU]
+    for i in range(3):
+        k[i] = jm[2, i]
+    for i in range(6):
+        tau[i] = tau_t[i] + tau_c[i]
+    return _acceleration(p, k, x[6:12], tau, ws, out[6:12])
+
+
+@njit(cache=True, error_model="numpy")
 def plant_rhs_euler(
     t: float,
     side: float,
@@ -297,29 +396,39 @@ def plant_rhs_euler(
         Receives x'.
     """
     schedule_value(t, side, sched[0], sched[1], sched[2], sched[3], sched[4], sched[5], sched[6], p)
-    r = np.empty((3, 3))
-    rotation_nb(x[3], x[4], x[5], r)
-    tm = np.empty((3, 3))
-    euler_rate_matrix(x[3], x[4], tm)
+    return plant_rhs_euler_ws(x, tau_t, tau_c, vc_n, p, np.full((N_PLANT_WS, 6, 6), np.nan), out)
+
+
+@njit(cache=True, error_model="numpy")
+def plant_rhs_quaternion_ws(
+    x: np.ndarray,
+    tau_t: np.ndarray,
+    tau_c: np.ndarray,
+    vc_n: np.ndarray,
+    p: np.ndarray,
+    ws: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """:func:`plant_rhs_quaternion` at the parameters ``p`` = p(t), with the plant
+    workspace ``ws`` (:func:`plant_workspace`); no allocation."""
+    r = ws[PW_J, 0:3, 0:3]
+    rotation_from_quaternion(x[3:7], r)
     for i in range(3):
         s = vc_n[i]
         for j in range(3):
-            s += r[i, j] * x[6 + j]
+            s += r[i, j] * x[7 + j]
         out[i] = s
-        s = 0.0
-        for j in range(3):
-            s += tm[i, j] * x[9 + j]
-        out[3 + i] = s
-    k = np.empty(3)
+    quaternion_rate(x[3:7], x[10:13], QUATERNION_GAIN, out[3:7])
+    vec = ws[PW_VEC]
+    k, tau = vec[PV_K, 0:3], vec[PV_TAU]
     for i in range(3):
         k[i] = r[2, i]
-    tau = np.empty(6)
     for i in range(6):
         tau[i] = tau_t[i] + tau_c[i]
-    return acceleration(p, k, x[6:12], tau, out[6:12])
+    return _acceleration(p, k, x[7:13], tau, ws, out[7:13])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def plant_rhs_quaternion(
     t: float,
     side: float,
@@ -334,18 +443,6 @@ def plant_rhs_quaternion(
     """x' for x = [p_n (3), q (4), v (6)]: eq. (1) with unit-quaternion kinematics
     (Fossen 2021, eq. 2.89), no singularity. Arguments as :func:`plant_rhs_euler`."""
     schedule_value(t, side, sched[0], sched[1], sched[2], sched[3], sched[4], sched[5], sched[6], p)
-    r = np.empty((3, 3))
-    rotation_from_quaternion(x[3:7], r)
-    for i in range(3):
-        s = vc_n[i]
-        for j in range(3):
-            s += r[i, j] * x[7 + j]
-        out[i] = s
-    quaternion_rate(x[3:7], x[10:13], QUATERNION_GAIN, out[3:7])
-    k = np.empty(3)
-    for i in range(3):
-        k[i] = r[2, i]
-    tau = np.empty(6)
-    for i in range(6):
-        tau[i] = tau_t[i] + tau_c[i]
-    return acceleration(p, k, x[7:13], tau, out[7:13])
+    return plant_rhs_quaternion_ws(
+        x, tau_t, tau_c, vc_n, p, np.full((N_PLANT_WS, 6, 6), np.nan), out
+    )

@@ -24,6 +24,10 @@ The user-facing schedules (constant, jumps, periodic, ramp, bounded random) and 
 events (sample pickup, sloshing) all compile to such terms; the quadratic terms
 (``power = 2``) make moving masses exact (inertia about the origin is quadratic in the
 position of the mass).
+
+The numba kernels use ``error_model="numpy"``: a division by zero gives inf/nan instead of
+raising, so the closed-loop kernels that inline them keep no exception branch
+(:mod:`auvtrack.sim.loop`, "Cost").
 """
 
 from __future__ import annotations
@@ -164,7 +168,7 @@ def pack(p0: np.ndarray, terms: list[Term]) -> PackedSchedule:
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _profile(kind: int, t: float, t_on: float, a: float, b: float) -> tuple[float, float, float]:
     """(f(t), f'(t), f''(t)) of an active primitive."""
     if kind == SIN:
@@ -181,7 +185,7 @@ def _profile(kind: int, t: float, t_on: float, a: float, b: float) -> tuple[floa
     return 1.0, 0.0, 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def schedule_value(
     t: float,
     side: float,
@@ -208,7 +212,7 @@ def schedule_value(
             out[idx[k]] += val[k] * f
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def schedule_rate(
     t: float,
     side: float,
@@ -236,7 +240,7 @@ def schedule_rate(
             out[idx[k]] += val[k] * df
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def schedule_accel(
     t: float,
     side: float,

@@ -21,6 +21,10 @@ zyx [rad] (Fossen 2021, ch. 2). Yaw is never wrapped: a table is a continuous fu
 Outside [breaks[0], breaks[-1]] the reference holds: before the first break the start pose,
 after the last break the end pose, with zero derivatives. Inside, segment k covers
 [breaks[k], breaks[k+1]) (right-continuous); t = breaks[-1] belongs to the last segment.
+
+The numba kernels use ``error_model="numpy"``: a division by zero gives inf/nan instead of
+raising, so the closed-loop kernels that inline them keep no exception branch
+(:mod:`auvtrack.sim.loop`, "Cost").
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ N_COEF = 8
 N_LEVELS = 4
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reference_eval(
     t: float, breaks: np.ndarray, coef: np.ndarray, sinp: np.ndarray, out: np.ndarray
 ) -> None:
@@ -121,7 +125,7 @@ def reference_eval(
             out[3, d] = d3
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reference_eval_many(
     times: np.ndarray, breaks: np.ndarray, coef: np.ndarray, sinp: np.ndarray, out: np.ndarray
 ) -> None:

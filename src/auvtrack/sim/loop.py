@@ -37,7 +37,29 @@ index  content
        n_r, u_a, saturated
 17     full thruster chains (:meth:`auvtrack.actuators.observer.ChainSetup.arrays`) and
        their workspace y (N_Y, n) (empty for the other actuator modes)
+18     per group k: 1.0 where Gamma_k is diagonal (the speed-gradient fast path,
+       :func:`auvtrack.control.speed_gradient.gamma_diagonal`)
+19, 20 controller workspaces: vectors (N_VEC_WS, 6) and matrices (N_MAT_WS, 6, 6)
+       (:func:`auvtrack.control.speed_gradient.workspaces`; the PID uses their first rows)
+21     plant workspace (N_PLANT_WS, 6, 6) (:func:`auvtrack.dynamics.model.plant_workspace`)
+22     zeros (n,): the inflow the ideal shaft rate of the full thrusters assumes when the
+       inflow is not known to the controller
 =====  ====================================================================
+
+Cost. The right-hand side runs millions of times per run, and its arithmetic is a few
+thousand flops, so what would otherwise dominate is avoided: no allocation (every workspace
+is in ``ctx``), no BLAS calls on 6-vectors, and few reference-count updates. Numba
+increments and decrements the count of every array variable that is alive across a call to
+a compiled function that is not inlined (an atomic operation each, ~10-20 ns on the 2-core
+x86 box). Hence: the kernels (the control law, the plant, the thruster chains) call only
+small functions that are inlined, and use ``error_model="numpy"`` (a callee that may raise
+ZeroDivisionError keeps a status branch after it, which has the same cost as a call);
+:func:`_wiring` takes every array out of ``ctx`` at its top, before the first call (``ctx``
+is then dead and costs nothing), evaluates the functions of time (schedules, current,
+reference) first so that their tables are dead before the first call too, and calls the
+kernels itself (an inlined helper holds a second reference to each array argument for the
+length of its body). What remains is one count update pair per array used after the first
+kernel call. benchmarks/bench_rhs.py prints the cost per call and of its parts.
 
 State: x = [eta (6), v (6)] (Euler) or [p (3), q (4), v (6)] (quaternion); with the speed
 gradient law (and computed torque) x = [eta (6), v (6), U_1..U_17 (17 x 36, row-major)];
@@ -56,8 +78,8 @@ from numba import njit
 from auvtrack.actuators import observer as obs
 from auvtrack.actuators.allocation import SAT_CLIP, SAT_NONE, SAT_SCALE, allocate
 from auvtrack.actuators.thruster import axial_inflow, static_inverse, static_thrust
-from auvtrack.control.pid import pid_back_calculation, pid_control
-from auvtrack.control.speed_gradient import speed_gradient
+from auvtrack.control import speed_gradient as sg
+from auvtrack.control.pid import pid_back_calculation_ws, pid_control_ws
 from auvtrack.dynamics import model as mdl
 from auvtrack.dynamics.environment import current_at
 from auvtrack.dynamics.kinematics import rotation_nb
@@ -184,6 +206,7 @@ def make_context(
     if chain is None:
         chain = obs.ChainSetup.empty_arrays()
     ref = tuple(np.ascontiguousarray(a, dtype=float).copy() for a in reference)
+    gains = tuple(np.ascontiguousarray(a, dtype=float) for a in gains)
     flags = np.array(
         [
             attitude,
@@ -211,158 +234,232 @@ def make_context(
         np.empty(3),
         np.array([cos_pitch_limit]),
         ref,
-        tuple(np.ascontiguousarray(a, dtype=float) for a in gains),
+        gains,
         (np.zeros((4, 6)), np.zeros(6)),
         act,
         tuple(np.ascontiguousarray(a, dtype=float) for a in pid_gains),
         np.zeros(n_signals(n_thr)),
         (tuple(np.ascontiguousarray(a, dtype=float) for a in chain), np.zeros((obs.N_Y, n_thr))),
+        sg.gamma_diagonal(gains[2]),
+        *sg.workspaces(),
+        mdl.plant_workspace(),
+        np.zeros(n_thr),
     )
 
 
-@njit(cache=True)
-def _actuate(x: np.ndarray, ctx: Any, out: np.ndarray) -> None:
-    """Actuator stage: tau_t (ctx[7], and the signals) from tau_cmd (in the signals); with
-    full thrusters also the chain derivatives into ``out[flags[F_CHAIN]:]``."""
-    flags, tau_t, act, sig = ctx[0], ctx[7], ctx[14], ctx[16]
-    mode = flags[F_ACTUATOR]
-    if mode == IDEAL:
-        for i in range(6):
-            tau_t[i] = sig[SIG_TAU_CMD + i]
-            sig[SIG_TAU_T + i] = tau_t[i]
-            sig[SIG_DEFICIT + i] = 0.0
-        sig[SIG_SCALE] = 1.0
-        return
-    b, b_pinv, f_max, pos, dirs, k1, k2, n_max = act
+@njit(cache=True, inline="always")
+def _allocation(
+    sat_mode: int, b: np.ndarray, b_pinv: np.ndarray, f_max: np.ndarray, sig: np.ndarray
+) -> None:
+    """f = B^+ tau_cmd with saturation (eq. (3)) into the signals, with the scale factor and
+    the wrench the saturation withholds (zero, not rounding noise, when unsaturated)."""
     n_thr = f_max.shape[0]
     f = sig[SIG_F : SIG_F + n_thr]
-    n_sh = sig[SIG_F + n_thr : SIG_F + 2 * n_thr]
-    v_a = sig[SIG_F + 2 * n_thr : SIG_F + 3 * n_thr]
-    sig[SIG_SCALE] = allocate(
-        sig[SIG_TAU_CMD : SIG_TAU_CMD + 6], b_pinv, f_max, flags[F_SATURATION], f
-    )
-    # the wrench the saturation withholds (zero, not rounding noise, when unsaturated)
+    scale = allocate(sig[SIG_TAU_CMD : SIG_TAU_CMD + 6], b_pinv, f_max, sat_mode, f)
+    sig[SIG_SCALE] = scale
     for i in range(6):
         s = 0.0
-        if sig[SIG_SCALE] < 1.0:
+        if scale < 1.0:
             s = sig[SIG_TAU_CMD + i]
             for j in range(n_thr):
                 s -= b[i, j] * f[j]
         sig[SIG_DEFICIT + i] = s
-    if mode == FULL:
-        nu = x[6:12]
-        axial_inflow(nu, pos, dirs, v_a)
-        f_id = sig[SIG_F + B_F_IDEAL * n_thr : SIG_F + (B_F_IDEAL + 1) * n_thr]
-        va_m = np.empty(n_thr)
-        for i in range(n_thr):
-            f_id[i] = f[i]
-            va_m[i] = v_a[i] if flags[F_INFLOW] == 1 else 0.0
-        ch, y = ctx[17]
-        c0 = flags[F_CHAIN]
-        z = x[c0 : c0 + n_thr * obs.N_CHAIN]
-        obs.chain_rhs(z, f_id, va_m, v_a, ch, out[c0 : c0 + n_thr * obs.N_CHAIN], y)
-        for i in range(n_thr):
-            f[i] = y[obs.Y_F, i]
-            n_sh[i] = z[i * obs.N_CHAIN + obs.C_PLANT + 1]
-            sig[SIG_F + B_N_IDEAL * n_thr + i] = y[obs.Y_N_IDEAL, i]
-            sig[SIG_F + B_G3N * n_thr + i] = y[obs.Y_G3N, i]
-            sig[SIG_F + B_N_R * n_thr + i] = y[obs.Y_N_R, i]
-            sig[SIG_F + B_U_A * n_thr + i] = y[obs.Y_U_A, i]
-            sig[SIG_F + B_SAT * n_thr + i] = y[obs.Y_SAT, i]
-    if mode == STATIC:
-        nu = x[6:12] if flags[F_ATTITUDE] == EULER else x[7:13]
-        axial_inflow(nu, pos, dirs, v_a)
-        for i in range(n_thr):
-            va_model = v_a[i] if flags[F_INFLOW] == 1 else 0.0
-            n_i = static_inverse(f[i], va_model, k1[i], k2[i])
-            n_i = min(max(n_i, -n_max[i]), n_max[i])
-            n_sh[i] = n_i
-            f[i] = static_thrust(n_i, v_a[i], k1[i], k2[i])
+
+
+@njit(cache=True, inline="always")
+def _static_thrusters(
+    inflow_known: bool,
+    nu: np.ndarray,
+    pos: np.ndarray,
+    dirs: np.ndarray,
+    k1: np.ndarray,
+    k2: np.ndarray,
+    n_max: np.ndarray,
+    sig: np.ndarray,
+) -> None:
+    """The allocated thrust through the static characteristic (4)/(39) with the axial
+    inflow at body velocity ``nu``: shaft rate (clipped to n_max) and delivered thrust."""
+    n_thr = n_max.shape[0]
+    f = sig[SIG_F : SIG_F + n_thr]
+    n_sh = sig[SIG_F + n_thr : SIG_F + 2 * n_thr]
+    v_a = sig[SIG_F + 2 * n_thr : SIG_F + 3 * n_thr]
+    axial_inflow(nu, pos, dirs, v_a)
+    for i in range(n_thr):
+        va_model = v_a[i] if inflow_known else 0.0
+        n_i = static_inverse(f[i], va_model, k1[i], k2[i])
+        n_i = min(max(n_i, -n_max[i]), n_max[i])
+        n_sh[i] = n_i
+        f[i] = static_thrust(n_i, v_a[i], k1[i], k2[i])
+
+
+@njit(cache=True, inline="always")
+def _chain_signals(n_thr: int, z: np.ndarray, y: np.ndarray, sig: np.ndarray) -> None:
+    """The outputs of the thruster chains (``y`` of :func:`observer.chain_rhs`, shaft rates
+    from the chain states ``z``) into the signals; the delivered thrust is y[Y_F]."""
+    for i in range(n_thr):
+        sig[SIG_F + B_F * n_thr + i] = y[obs.Y_F, i]
+        sig[SIG_F + B_N * n_thr + i] = z[i * obs.N_CHAIN + obs.C_PLANT + 1]
+        sig[SIG_F + B_N_IDEAL * n_thr + i] = y[obs.Y_N_IDEAL, i]
+        sig[SIG_F + B_G3N * n_thr + i] = y[obs.Y_G3N, i]
+        sig[SIG_F + B_N_R * n_thr + i] = y[obs.Y_N_R, i]
+        sig[SIG_F + B_U_A * n_thr + i] = y[obs.Y_U_A, i]
+        sig[SIG_F + B_SAT * n_thr + i] = y[obs.Y_SAT, i]
+
+
+@njit(cache=True, inline="always")
+def _thrust_wrench(mode: int, b: np.ndarray, sig: np.ndarray, tau_t: np.ndarray) -> None:
+    """tau_t = B f (thrusters) or tau_cmd (ideal actuators), into tau_t and the signals."""
+    if mode == IDEAL:
+        for i in range(6):
+            tau_t[i] = sig[SIG_TAU_CMD + i]
+            sig[SIG_DEFICIT + i] = 0.0
+        sig[SIG_SCALE] = 1.0
+    else:
+        n_thr = b.shape[1]
+        for i in range(6):
+            s = 0.0
+            for j in range(n_thr):
+                s += b[i, j] * sig[SIG_F + j]
+            tau_t[i] = s
     for i in range(6):
+        sig[SIG_TAU_T + i] = tau_t[i]
+
+
+@njit(cache=True, inline="always")
+def _body_current(x: np.ndarray, vc_n: np.ndarray, r: np.ndarray, vc_b: np.ndarray) -> None:
+    """v_c = [R_nb^T vc_n; 0], the current known to the controller (``r`` (3, 3) scratch)."""
+    rotation_nb(x[3], x[4], x[5], r)
+    for i in range(3):
         s = 0.0
-        for j in range(n_thr):
-            s += b[i, j] * f[j]
-        tau_t[i] = s
-        sig[SIG_TAU_T + i] = s
+        for j in range(3):
+            s += r[j, i] * vc_n[j]
+        vc_b[i] = s
+
+
+@njit(cache=True, inline="always")
+def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray, plant: bool) -> bool:
+    """The loop at (t, x): environment, reference -> controller (its state derivative into
+    ``out[U_OFFSET:]``) or the open-loop thrust -> actuators -> with ``plant`` the vehicle
+    (x'[0:12], or all of x' open loop). Fills the ctx workspaces tau_t, tau_c, vc_n and the
+    signals.
+
+    Every array is taken out of ctx first, in one block before the first call, and the
+    compiled kernels are called from here, not from inlined helpers that take arrays; the
+    inlined helpers below call nothing that is not inlined (module docstring, "Cost")."""
+    flags = ctx[0]
+    attitude, ctrl, mode = flags[F_ATTITUDE], flags[F_CONTROLLER], flags[F_ACTUATOR]
+    known_current, known_cable = flags[F_KNOWN_CURRENT] == 1, flags[F_KNOWN_CABLE] == 1
+    sat_mode, inflow_known = flags[F_SATURATION], flags[F_INFLOW] == 1
+    c0, nc = flags[F_CHAIN], flags[F_N_CTRL]
+    vs, ts, cs, cgrid, cvals = ctx[1], ctx[2], ctx[3], ctx[4], ctx[5]
+    ws_p, tau_t, tau_c, vc_n = ctx[6], ctx[7], ctx[8], ctx[9]
+    br, coef, sinp = ctx[11]
+    kp, kv, gamma, adapt, sigma = ctx[12]
+    eta_r, vc_b = ctx[13]
+    b, b_pinv, f_max, pos, dirs, k1, k2, n_max = ctx[14]
+    pg = ctx[15]
+    sig = ctx[16]
+    ch, y = ctx[17]
+    gamma_diag, vec, mat, pws, va_zero = ctx[18], ctx[19], ctx[20], ctx[21], ctx[22]
+    n_thr = f_max.shape[0]
+
+    # the functions of time first (inlined, no call), so that their tables are dead before
+    # the first call: the thrust schedule (the open-loop tau_cmd; zero in closed loop, where
+    # the controller overwrites it), cable wrench, current, vehicle parameters p(t),
+    # reference (a dummy table open loop)
+    tau_cmd = sig[SIG_TAU_CMD : SIG_TAU_CMD + 6]
+    schedule_value(t, side, ts[0], ts[1], ts[2], ts[3], ts[4], ts[5], ts[6], tau_cmd)
+    schedule_value(t, side, cs[0], cs[1], cs[2], cs[3], cs[4], cs[5], cs[6], tau_c)
+    current_at(t, cgrid, cvals, vc_n)
+    schedule_value(t, side, vs[0], vs[1], vs[2], vs[3], vs[4], vs[5], vs[6], ws_p)
+    reference_eval(t, br, coef, sinp, eta_r)
+    if ctrl != OPEN_LOOP:
+        if known_current:
+            _body_current(x, vc_n, mat[sg.WS_J, 0:3, 0:3], vc_b)
+        if ctrl == SPEED_GRADIENT:
+            sg.speed_gradient_ws(
+                x[0:6],
+                x[6:12],
+                eta_r,
+                x[U_OFFSET : U_OFFSET + nc],
+                kp,
+                kv,
+                gamma,
+                gamma_diag,
+                adapt,
+                sigma,
+                vc_b,
+                vec,
+                mat,
+                tau_cmd,
+                out[U_OFFSET : U_OFFSET + nc],
+            )
+        else:
+            pid_control_ws(
+                x[0:6],
+                x[6:12],
+                eta_r,
+                x[U_OFFSET : U_OFFSET + 6],
+                pg[0],
+                pg[1],
+                pg[2],
+                pg[3],
+                vc_b,
+                mat[sg.WS_J],
+                vec[sg.WS_TMP : sg.WS_TMP + 2],
+                sig[SIG_E_ETA : SIG_E_ETA + 6],
+                tau_cmd,
+                out[U_OFFSET : U_OFFSET + 6],
+            )
+        if known_cable:
+            for i in range(6):
+                tau_cmd[i] -= tau_c[i]
+    # actuators: tau_t from tau_cmd
+    if mode != IDEAL:
+        _allocation(sat_mode, b, b_pinv, f_max, sig)
+    nu = x[6:12] if attitude == EULER else x[7:13]
+    if mode == STATIC:
+        _static_thrusters(inflow_known, nu, pos, dirs, k1, k2, n_max, sig)
+    elif mode == FULL:
+        n_z = n_thr * obs.N_CHAIN
+        v_a = sig[SIG_F + B_VA * n_thr : SIG_F + (B_VA + 1) * n_thr]
+        f_id = sig[SIG_F + B_F_IDEAL * n_thr : SIG_F + (B_F_IDEAL + 1) * n_thr]
+        axial_inflow(nu, pos, dirs, v_a)
+        for i in range(n_thr):
+            f_id[i] = sig[SIG_F + i]
+        z = x[c0 : c0 + n_z]
+        obs.chain_rhs(z, f_id, v_a if inflow_known else va_zero, v_a, ch, out[c0 : c0 + n_z], y)
+        _chain_signals(n_thr, z, y, sig)
+    _thrust_wrench(mode, b, sig, tau_t)
+    if ctrl == PID and sig[SIG_SCALE] < 1.0:
+        pid_back_calculation_ws(
+            x[0:6],
+            sig[SIG_DEFICIT : SIG_DEFICIT + 6],
+            pg[4],
+            pg[5][0],
+            mat[sg.WS_JINV],
+            out[U_OFFSET : U_OFFSET + 6],
+        )
+    if not plant:
+        return True
+    # the vehicle, paper eqs. (1)-(2), at the parameters p(t) in ws_p
+    if attitude == EULER:
+        n_p = 12 if ctrl != OPEN_LOOP else x.shape[0]
+        return mdl.plant_rhs_euler_ws(x[0:n_p], tau_t, tau_c, vc_n, ws_p, pws, out[0:n_p])
+    return mdl.plant_rhs_quaternion_ws(x, tau_t, tau_c, vc_n, ws_p, pws, out)
 
 
 @njit(cache=True)
 def control_signals(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> None:
     """Everything up to the vehicle: environment, controller (its state derivative into
     ``out[U_OFFSET:]``), actuators. Fills ctx workspaces tau_t, tau_c, vc_n and signals."""
-    flags, ts, cs, cgrid, cvals = ctx[0], ctx[2], ctx[3], ctx[4], ctx[5]
-    tau_c, vc_n, rt, gn, cw, pg, sig = ctx[8], ctx[9], ctx[11], ctx[12], ctx[13], ctx[15], ctx[16]
-    schedule_value(t, side, cs[0], cs[1], cs[2], cs[3], cs[4], cs[5], cs[6], tau_c)
-    current_at(t, cgrid, cvals, vc_n)
-    ctrl = flags[F_CONTROLLER]
-    tau_cmd = sig[SIG_TAU_CMD : SIG_TAU_CMD + 6]
-    if ctrl == OPEN_LOOP:
-        schedule_value(t, side, ts[0], ts[1], ts[2], ts[3], ts[4], ts[5], ts[6], tau_cmd)
-        _actuate(x, ctx, out)
-        return
-    vc_b = cw[1]
-    if flags[F_KNOWN_CURRENT] == 1:
-        r = np.empty((3, 3))
-        rotation_nb(x[3], x[4], x[5], r)
-        for i in range(3):
-            vc_b[i] = r[0, i] * vc_n[0] + r[1, i] * vc_n[1] + r[2, i] * vc_n[2]
-    eta_r = cw[0]
-    reference_eval(t, rt[0], rt[1], rt[2], eta_r)
-    nc = flags[F_N_CTRL]
-    if ctrl == SPEED_GRADIENT:
-        speed_gradient(
-            x[0:6],
-            x[6:12],
-            eta_r,
-            x[U_OFFSET : U_OFFSET + nc],
-            gn[0],
-            gn[1],
-            gn[2],
-            gn[3],
-            gn[4],
-            vc_b,
-            tau_cmd,
-            out[U_OFFSET : U_OFFSET + nc],
-        )
-    else:
-        pid_control(
-            x[0:6],
-            x[6:12],
-            eta_r,
-            x[U_OFFSET : U_OFFSET + 6],
-            pg[0],
-            pg[1],
-            pg[2],
-            pg[3],
-            vc_b,
-            sig[SIG_E_ETA : SIG_E_ETA + 6],
-            tau_cmd,
-            out[U_OFFSET : U_OFFSET + 6],
-        )
-    if flags[F_KNOWN_CABLE] == 1:
-        for i in range(6):
-            tau_cmd[i] -= tau_c[i]
-    _actuate(x, ctx, out)
-    if ctrl == PID and sig[SIG_SCALE] < 1.0:
-        pid_back_calculation(
-            x[0:6],
-            sig[SIG_DEFICIT : SIG_DEFICIT + 6],
-            pg[4],
-            pg[5][0],
-            out[U_OFFSET : U_OFFSET + 6],
-        )
+    _wiring(t, side, x, ctx, out, False)
 
 
 @njit(cache=True)
 def system_rhs(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> bool:
     """x' of the whole system at (t, x); False when the model cannot be evaluated."""
-    control_signals(t, side, x, ctx, out)
-    flags, vs, ws_p, tau_t, tau_c, vc_n = ctx[0], ctx[1], ctx[6], ctx[7], ctx[8], ctx[9]
-    if flags[F_CONTROLLER] != OPEN_LOOP:
-        return mdl.plant_rhs_euler(t, side, x[0:12], tau_t, tau_c, vc_n, vs, ws_p, out[0:12])
-    if flags[F_ATTITUDE] == EULER:
-        return mdl.plant_rhs_euler(t, side, x, tau_t, tau_c, vc_n, vs, ws_p, out)
-    return mdl.plant_rhs_quaternion(t, side, x, tau_t, tau_c, vc_n, vs, ws_p, out)
+    return _wiring(t, side, x, ctx, out, True)
 
 
 @njit(cache=True)
