@@ -569,7 +569,7 @@ def _etd_inputs(x: np.ndarray, ctx: Any, margin: float, w: np.ndarray) -> bool:
         w[W_F_IDEAL, i] = sig[SIG_F + B_F_IDEAL * n_thr + i]
         n = x[c0 + i * obs.N_CHAIN + obs.C_PLANT + motor.X_N]
         va = sig[SIG_F + B_VA * n_thr + i]
-        w[W_Q, i] = abs(n) * (p[i, motor.P_KQ1] * n - p[i, motor.P_KQ2] * va)
+        w[W_Q, i] = motor.load_torque(n, va, p[i])
         u_a = sig[SIG_F + B_U_A * n_thr + i]
         if sig[SIG_F + B_SAT * n_thr + i] != 0.0 or abs(u_a) > margin * p[i, motor.P_UMAX]:
             near = True
