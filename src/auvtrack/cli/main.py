@@ -28,7 +28,8 @@ err_console = Console(stderr=True)
 
 
 def _fail(exc: Exception, code: int = 2) -> None:
-    err_console.print(f"[bold red]error:[/] {escape(str(exc))}")
+    # not wrapped at the console width: paths and keys in the message stay whole
+    err_console.print(f"[bold red]error:[/] {escape(str(exc))}", soft_wrap=True)
     raise typer.Exit(code)
 
 
@@ -160,8 +161,8 @@ def _write_run(result: Any, output: Path, command: str, seed: int) -> Path:
 
     path = write_run(result, output, command)
     if not result.ok:
-        err_console.print(f"[bold red]{result.status}:[/] {escape(result.message)}")
-        err_console.print(f"partial result kept as {escape(str(path))}")
+        err_console.print(f"[bold red]{result.status}:[/] {escape(result.message)}", soft_wrap=True)
+        err_console.print(f"partial result kept as {escape(str(path))}", soft_wrap=True)
         raise typer.Exit(1)
     console.print(f"wrote {escape(str(path))} and {escape(str(output / 'manifest.json'))}")
     return path
@@ -280,7 +281,7 @@ def run(
     for path in files:
         console.print(f"wrote {escape(str(path))}")
     if not result.ok:
-        err_console.print(f"[bold red]{result.status}:[/] {escape(result.message)}")
+        err_console.print(f"[bold red]{result.status}:[/] {escape(result.message)}", soft_wrap=True)
         raise typer.Exit(1)
     solver = result.solver
     console.print(
