@@ -63,7 +63,6 @@ from typing import Literal
 import numpy as np
 from numba import njit
 from pydantic import Field, field_validator, model_validator
-from scipy import optimize, signal
 
 from auvtrack.actuators.thruster import static_thrust
 from auvtrack.io.config import Frozen, check_finite, read_toml, resolve_file, shipped_files
@@ -732,6 +731,8 @@ def bandwidth(spec: ThrusterModelSpec, n0: float = 0.0, v_a0: float = 0.0) -> fl
     """-3 dB bandwidth of the closed shaft-speed loop :func:`closed_loop_tf` [rad/s]:
     the lowest omega with |T(j omega)| = |T(0)| / sqrt(2) (grid from
     ``scipy.signal.freqresp``, refined by Brent's method)."""
+    from scipy import optimize, signal  # here: scipy.signal costs a second at import
+
     num, den = closed_loop_tf(spec, n0, v_a0)
     dc = abs(np.polyval(num, 0.0) / np.polyval(den, 0.0))
     scale = float(np.max(np.abs(np.roots(den))))
@@ -752,6 +753,8 @@ def bandwidth(spec: ThrusterModelSpec, n0: float = 0.0, v_a0: float = 0.0) -> fl
 def step_metrics(spec: ThrusterModelSpec, n0: float = 0.0, v_a0: float = 0.0) -> StepMetrics:
     """Rise time, overshoot and settling time of :func:`closed_loop_tf` from
     ``scipy.signal.step`` on a grid fine enough for the fastest pole."""
+    from scipy import signal
+
     num, den = closed_loop_tf(spec, n0, v_a0)
     poles = np.roots(den)
     slow = float(np.min(np.abs(poles.real)))
