@@ -21,6 +21,9 @@ from auvtrack.sim.integrators import RK4, ScipyReference
 RK4_DEFAULT_POSITION_TOL = 1e-6
 
 REFERENCE = ScipyReference(method="DOP853", rtol=1e-10, atol=1e-10)
+# for observed orders: RK4's error at 25 ms on the manoeuvre is within 10x of the 1e-10
+# reference's own, which moved the observed orders by up to 0.4
+ORDER_REFERENCE = ScipyReference(method="DOP853", rtol=1e-12, atol=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +79,7 @@ def test_rk4_default_step_matches_reference(manoeuvre) -> None:
 
 
 def observed_orders(veh, kw, steps) -> np.ndarray:
-    ref = simulate(veh, integrator=REFERENCE, **kw)
+    ref = simulate(veh, integrator=ORDER_REFERENCE, **kw)
     errs = np.array([max(max_dev(simulate(veh, integrator=RK4(dt=dt), **kw), ref))
                      for dt in steps])
     return np.log2(errs[:-1] / errs[1:])
@@ -101,7 +104,7 @@ def test_rk4_order_with_quadratic_drag_is_three(manoeuvre) -> None:
     of the model, documented in docs/numerics.md."""
     veh, kw, _ = manoeuvre
     orders = observed_orders(veh, kw, (0.1, 0.05, 0.025))
-    assert np.all(orders > 2.7) and np.all(orders < 3.4), orders
+    assert np.all(orders > 2.75) and np.all(orders < 3.25), orders
 
 
 def test_jump_between_grid_points_is_hit_exactly() -> None:
