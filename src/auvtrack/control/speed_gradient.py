@@ -35,6 +35,7 @@ import numpy as np
 from numba import njit
 from pydantic import Field, field_validator
 
+from auvtrack.dynamics import model as mdl
 from auvtrack.dynamics.kinematics import (
     euler_trig,
     jacobian_dot_trig,
@@ -527,29 +528,39 @@ def ideal_matrix_rates(vehicle: Any, t: float, side: float | None = None) -> np.
     coefficient), so U_k*' = U_k*(p') for k = 1..16, and U_17*' = M''/2 = M(p'')/2 (M is
     linear in p without a constant term). Jumps are excluded: V jumps there instead.
     """
-    from auvtrack.dynamics import model as mdl
-
     sched = vehicle.schedule
     p = sched.value(t, side)
-    p_dot = sched.rate(t, side)
-    p_ddot = sched.accel(t, side)
-    p_dot_g = p_dot.copy()
-    p_dot_g[mdl.P_G] = p[mdl.P_G]  # B1, B2 hold m g and m r_g g: g is a coefficient
     u = np.empty((N_U, 6, 6))
+    # B1, B2 hold m g and m r_g g: g is a coefficient
+    ideal_matrices_into(sched.rate(t, side), p[mdl.P_G], u, sched.accel(t, side))
+    return u
+
+
+@njit(cache=True)
+def ideal_matrices_into(p: np.ndarray, g_coef: float, u: np.ndarray, m_dot_p: np.ndarray) -> None:
+    """U_1*..U_16* (17, 6, 6) of the packed parameters p into u (the derivation note's
+    ideal matrices, as :func:`ideal_matrices` from a structure), with the gravity entry of
+    p replaced by ``g_coef`` in B1, B2 (a coefficient: for the rates of U*, g does not
+    vary), and U_17* = M(m_dot_p) / 2. Compiled: the monitors call it at every log point."""
     e = np.zeros(6)
     for i in range(6):
         e[:] = 0.0
         e[i] = 1.0
-        mdl.coriolis_matrix(p_dot, e, u[i])
-    u[6] = p_dot[mdl.P_DL : mdl.P_DL + 36].reshape(6, 6)
-    u[7:13] = p_dot[mdl.P_DQ : mdl.P_DQ + 216].reshape(6, 6, 6)
-    b1 = np.empty((6, 6))
-    b2 = np.empty((6, 6))
-    mdl.restoring_split(p_dot_g, b1, b2)
-    u[13] = -b1
-    u[14] = -b2
-    mdl.mass_matrix(p_dot, u[15])
-    m2 = np.empty((6, 6))
-    mdl.mass_matrix(p_ddot, m2)
-    u[16] = 0.5 * m2
-    return u
+        mdl.coriolis_matrix(p, e, u[i])
+    for i in range(6):
+        for j in range(6):
+            u[6, i, j] = p[mdl.P_DL + 6 * i + j]
+            for k in range(6):
+                u[7 + i, j, k] = p[mdl.P_DQ + 36 * i + 6 * j + k]
+    pg = p.copy()
+    pg[mdl.P_G] = g_coef
+    mdl.restoring_split(pg, u[13], u[14])
+    for i in range(6):
+        for j in range(6):
+            u[13, i, j] = -u[13, i, j]
+            u[14, i, j] = -u[14, i, j]
+    mdl.mass_matrix(p, u[15])
+    mdl.mass_matrix(m_dot_p, u[16])
+    for i in range(6):
+        for j in range(6):
+            u[16, i, j] *= 0.5

@@ -32,6 +32,7 @@ from numba import njit
 from auvtrack.actuators.observer import C_SAT_TIME, N_CHAIN
 from auvtrack.control.speed_gradient import (
     N_U,
+    ideal_matrices_into,
     regressors,
     tracking_errors,
 )
@@ -205,36 +206,6 @@ def chain_channels(
 
 
 @njit(cache=True)
-def _ideal_into(p: np.ndarray, g_coef: float, u: np.ndarray, m_dot_p: np.ndarray) -> None:
-    """U_1*..U_16* (17, 6, 6) of the packed parameters p into u (the derivation note's
-    ideal matrices, :func:`auvtrack.control.speed_gradient.ideal_matrices`), with the
-    gravity entry of p replaced by ``g_coef`` in B1, B2 (a coefficient: for the rates of
-    U*, g does not vary), and U_17* = M(m_dot_p) / 2."""
-    e = np.zeros(6)
-    for i in range(6):
-        e[:] = 0.0
-        e[i] = 1.0
-        mdl.coriolis_matrix(p, e, u[i])
-    for i in range(6):
-        for j in range(6):
-            u[6, i, j] = p[mdl.P_DL + 6 * i + j]
-            for k in range(6):
-                u[7 + i, j, k] = p[mdl.P_DQ + 36 * i + 6 * j + k]
-    pg = p.copy()
-    pg[mdl.P_G] = g_coef
-    mdl.restoring_split(pg, u[13], u[14])
-    for i in range(6):
-        for j in range(6):
-            u[13, i, j] = -u[13, i, j]
-            u[14, i, j] = -u[14, i, j]
-    mdl.mass_matrix(p, u[15])
-    mdl.mass_matrix(m_dot_p, u[16])
-    for i in range(6):
-        for j in range(6):
-            u[16, i, j] *= 0.5
-
-
-@njit(cache=True)
 def _speed_gradient_monitor(
     t_log: np.ndarray,
     x_log: np.ndarray,
@@ -311,8 +282,8 @@ def _speed_gradient_monitor(
         schedule_accel(
             t, t, sched[0], sched[1], sched[2], sched[3], sched[4], sched[5], sched[6], p_ddot
         )
-        _ideal_into(p, p[mdl.P_G], u_star, p_dot)
-        _ideal_into(p_dot, p[mdl.P_G], u_dot, p_ddot)
+        ideal_matrices_into(p, p[mdl.P_G], u_star, p_dot)
+        ideal_matrices_into(p_dot, p[mdl.P_G], u_dot, p_ddot)
         m = u_star[15]
         q = 0.0
         for a in range(6):
