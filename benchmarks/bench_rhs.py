@@ -81,15 +81,6 @@ def _system_rhs(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> f
 
 
 @njit
-def _control_signals(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
-    s = 0.0
-    for i in range(n):
-        loop.control_signals(t + 1e-9 * i, t, x, ctx, out)
-        s += ctx[16][0]
-    return s
-
-
-@njit
 def _time_inputs(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
     vs, cs, p, tau_c, vc_n = ctx[1], ctx[3], ctx[6], ctx[8], ctx[9]
     s = 0.0
@@ -173,12 +164,11 @@ def _plant(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
 Part = Callable[[int, float, np.ndarray, Any, np.ndarray], float]
 PARTS: list[tuple[str, Part, set[str]]] = [
     ("system_rhs", _system_rhs, {"static", "full"}),
-    ("  control_signals (all but the vehicle)", _control_signals, {"static", "full"}),
-    ("    cable wrench, current, p(t) (schedules)", _time_inputs, {"static", "full"}),
-    ("    reference_eval", _reference, {"static", "full"}),
-    ("    speed_gradient_ws (law (11)-(12))", _speed_gradient, {"static", "full"}),
-    ("    allocation + static characteristic", _static_actuators, {"static"}),
-    ("    chain_rhs (8 thruster chains)", _chains, {"full"}),
+    ("  cable wrench, current, p(t) (schedules)", _time_inputs, {"static", "full"}),
+    ("  reference_eval", _reference, {"static", "full"}),
+    ("  speed_gradient_ws (law (11)-(12))", _speed_gradient, {"static", "full"}),
+    ("  allocation + static characteristic", _static_actuators, {"static"}),
+    ("  chain_rhs (8 thruster chains)", _chains, {"full"}),
     ("  plant_rhs_euler_ws (vehicle (1)-(2))", _plant, {"static", "full"}),
 ]
 

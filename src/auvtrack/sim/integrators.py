@@ -377,7 +377,10 @@ def _mr_step(
             hist[0, a, i] = u0[a, i]
     hist[2, 0, 0] = 1.0
     hist[2, 1, 0] = h
-    _chain_sweep(z0, h, m, u0, slope, u0, False, ctx, z_end, z_mid, cw)
+    # the flags as plain bools, not the literals False/True: one compiled _chain_sweep
+    # instead of one per literal value
+    linear = m < 0
+    _chain_sweep(z0, h, m, u0, slope, u0, linear, ctx, z_end, z_mid, cw)
     for it in range(2):
         for i in range(c0):
             xt[i] = x[i] + 0.5 * h * k[0, i]
@@ -404,7 +407,7 @@ def _mr_step(
             break
         _chain_inputs(ctx, u1)
         # corrector: the chains again, inputs through the stage values
-        _chain_sweep(z0, h, m, u0, um, u1, True, ctx, z_end, z_mid, cw)
+        _chain_sweep(z0, h, m, u0, um, u1, not linear, ctx, z_end, z_mid, cw)
     for i in range(c0):
         out[i] = x[i] + h / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
     for i in range(nz):
@@ -576,7 +579,7 @@ def _etd_inputs(x: np.ndarray, ctx: Any, margin: float, w: np.ndarray) -> bool:
     return near
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _etd_chain(
     base: np.ndarray,
     g: np.ndarray,
@@ -590,7 +593,10 @@ def _etd_chain(
     c0: int,
     out: np.ndarray,
 ) -> None:
-    """out[c0:] = base + G[:, i0] v0 (+ G[:, i1] v1 (+ G[:, i2] v2)), ``terms`` of them."""
+    """out[c0:] = base + G[:, i0] v0 (+ G[:, i1] v1 (+ G[:, i2] v2)), ``terms`` of them.
+
+    Inlined: its four call sites pass different literal ints, each of which would otherwise
+    be compiled as a specialization of its own."""
     n_thr = g.shape[0]
     nc = obs.N_CHAIN
     for i in range(n_thr):
@@ -739,12 +745,15 @@ def rk4_run(
     n_thr = etd[1].shape[0]
     w = np.zeros((5, N_W, max(1, n_thr)))
     ez = np.zeros((2, max(1, n_thr) * obs.N_CHAIN))
-    have_k1 = False
+    # False, typed as a plain bool: a literal False argument would make numba compile a
+    # second specialization of _etd_step (numba compiles a callee once per literal value)
+    have_k1 = n_steps < 0
     t = t0 + step_begin * dt if step_begin > 0 else t0
     n_log = 0
     if step_begin == 0:
         t_log[0] = t0
-        x_log[0, :] = x
+        for i in range(n):
+            x_log[0, i] = x[i]
         n_log = 1
     nb = breaks.shape[0]
     b = 0
@@ -809,7 +818,10 @@ def rk4_run(
             have_k1 = False  # a jump at the grid point: the next step sees its other side
         if (step + 1) % log_every == 0 or step == n_steps - 1:
             t_log[n_log] = t
-            x_log[n_log, :] = x
+            # element by element: a slice assignment compiles numba's broadcast checks and
+            # their error messages (about 4 s of the first compile)
+            for i in range(n):
+                x_log[n_log, i] = x[i]
             n_log += 1
     return OK, n_log, t, -1, substeps
 

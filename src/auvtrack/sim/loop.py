@@ -337,11 +337,10 @@ def _body_current(x: np.ndarray, vc_n: np.ndarray, r: np.ndarray, vc_b: np.ndarr
 
 
 @njit(cache=True, inline="always")
-def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray, plant: bool) -> bool:
+def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> bool:
     """The loop at (t, x): environment, reference -> controller (its state derivative into
-    ``out[U_OFFSET:]``) or the open-loop thrust -> actuators -> with ``plant`` the vehicle
-    (x'[0:12], or all of x' open loop). Fills the ctx workspaces tau_t, tau_c, vc_n and the
-    signals.
+    ``out[U_OFFSET:]``) or the open-loop thrust -> actuators -> the vehicle (x'[0:12], or
+    all of x' open loop). Fills the ctx workspaces tau_t, tau_c, vc_n and the signals.
 
     Every array is taken out of ctx first, in one block before the first call, and the
     compiled kernels are called from here, not from inlined helpers that take arrays; the
@@ -440,8 +439,6 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray, pla
             mat[sg.WS_JINV],
             out[U_OFFSET : U_OFFSET + 6],
         )
-    if not plant:
-        return True
     # the vehicle, paper eqs. (1)-(2), at the parameters p(t) in ws_p
     if attitude == EULER:
         n_p = 12 if ctrl != OPEN_LOOP else x.shape[0]
@@ -452,14 +449,18 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray, pla
 @njit(cache=True)
 def control_signals(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> None:
     """Everything up to the vehicle: environment, controller (its state derivative into
-    ``out[U_OFFSET:]``), actuators. Fills ctx workspaces tau_t, tau_c, vc_n and signals."""
-    _wiring(t, side, x, ctx, out, False)
+    ``out[U_OFFSET:]``), actuators. Fills ctx workspaces tau_t, tau_c, vc_n and signals.
+
+    It is :func:`system_rhs` with its result left unread (the vehicle's few flops more per
+    call), so that the wiring is compiled once, not a second time without the plant
+    (about 10 s of the first compile)."""
+    system_rhs(t, side, x, ctx, out)
 
 
 @njit(cache=True)
 def system_rhs(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> bool:
     """x' of the whole system at (t, x); False when the model cannot be evaluated."""
-    return _wiring(t, side, x, ctx, out, True)
+    return _wiring(t, side, x, ctx, out)
 
 
 @njit(cache=True)
