@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import base64
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -104,8 +106,14 @@ def test_auvtrack_run_writes_a_complete_run_directory(tmp_path: Path) -> None:
     assert "verified_accuracy" in manifest["solver"]
     r = load_result(out / "result.nc")
     assert r.time[-1] == pytest.approx(5.0)
-    assert (out / "report.html").exists()
     assert any((out / "figures").glob("*.png")) and any((out / "figures").glob("*.svg"))
+    # the report embeds the PNG files just written, byte for byte (each figure drawn once)
+    html = (out / "report.html").read_text(encoding="utf-8")
+    embedded = dict(re.findall(r'data-figure="([^"]+)" src="data:image/png;base64,([^"]+)"', html))
+    pngs = {p.stem: p.read_bytes() for p in (out / "figures").glob("*.png")}
+    assert embedded and sorted(embedded) == sorted(pngs)
+    for name, data in embedded.items():
+        assert base64.b64decode(data) == pngs[name], name
 
 
 def test_a_diverging_run_exits_1_and_leaves_no_finished_result(tmp_path: Path) -> None:

@@ -7,7 +7,7 @@ nothing: the caller reports the returned paths.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from auvtrack.errors import ConfigError
@@ -59,13 +59,16 @@ def plot_run(
     return save_figures(figures, run.directory / FIGURES_DIR, formats)
 
 
-def report_run(run_dir: str | Path) -> Path:
+def report_run(run_dir: str | Path, png_files: Mapping[str, Path] | None = None) -> Path:
     """Rebuild ``<run_dir>/report.html`` from the saved result and manifest.
 
     Parameters
     ----------
     run_dir : str or Path
         A run directory; a failed run's directory gets a report that says it failed.
+    png_files : mapping of figure name to Path, optional
+        The figures :func:`plot_run` has just saved as PNG: embedded from these files
+        rather than drawn a second time.
 
     Returns
     -------
@@ -77,4 +80,4 @@ def report_run(run_dir: str | Path) -> Path:
     ConfigError
         If the directory is not a run directory.
     """
-    return build_report(run_dir)
+    return build_report(run_dir, png_files=png_files)

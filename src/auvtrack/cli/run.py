@@ -112,8 +112,12 @@ def execute(
     if report and (spec.output.figures or spec.output.report):
         from auvtrack.cli.reporting import plot_run, report_run
 
+        pngs: dict[str, Path] = {}
         if spec.output.figures:
-            files += plot_run(out, list(spec.output.formats))
+            saved = plot_run(out, list(spec.output.formats))
+            files += saved
+            # the report embeds these PNGs (each figure is drawn once, not twice)
+            pngs = {p.stem: p for p in saved if p.suffix == ".png"}
         if spec.output.report:
-            files.append(report_run(out))
+            files.append(report_run(out, png_files=pngs))
     return result, out, files

@@ -15,7 +15,7 @@ import html
 import json
 import math
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -255,7 +255,9 @@ def _segments_html(m: RunMeasurements, name: str, segments: Sequence[Any]) -> st
     )
 
 
-def _figures_html(figures: Sequence[RunFigure], dpi: int) -> str:
+def _figures_html(
+    figures: Sequence[RunFigure], dpi: int, png_files: Mapping[str, Path] | None = None
+) -> str:
     parts = []
     for rf in figures:
         if rf.figure is None:
@@ -264,7 +266,9 @@ def _figures_html(figures: Sequence[RunFigure], dpi: int) -> str:
                 f"{_esc(rf.note)}</p>"
             )
             continue
-        data = base64.b64encode(figure_png(rf.figure, dpi=dpi)).decode("ascii")
+        saved = (png_files or {}).get(rf.name)
+        png = saved.read_bytes() if saved is not None else figure_png(rf.figure, dpi=dpi)
+        data = base64.b64encode(png).decode("ascii")
         parts.append(
             f'<figure id="fig-{_esc(rf.name)}"><img alt="{_esc(rf.title)}" '
             f'data-figure="{_esc(rf.name)}" src="data:image/png;base64,{data}">'
@@ -314,6 +318,7 @@ def render_report(
     rtol: float = 1e-9,
     dpi: int = 100,
     figures: bool = True,
+    png_files: Mapping[str, Path] | None = None,
 ) -> str:
     """The HTML text of the report of a run read back with :func:`load_run`.
 
@@ -328,6 +333,9 @@ def render_report(
         Resolution of the embedded figures [dots per inch].
     figures : bool
         Draw and embed the figures (False: a quick report of the numbers only).
+    png_files : mapping of figure name to Path, optional
+        PNG files of these figures already written (``auvtrack run`` saves them first):
+        embedded as they are, at their own resolution, instead of being drawn again.
 
     Returns
     -------
@@ -391,7 +399,7 @@ def render_report(
             body.append("</ul>")
         body.append("<h2>Figures</h2>")
         if figures:
-            body.append(_figures_html(run_figures(ds, run.manifest), dpi))
+            body.append(_figures_html(run_figures(ds, run.manifest), dpi, png_files))
         else:
             body.append('<p class="note">Figures left out of this report (figures=False).</p>')
     body.append("<h2>Solver</h2>")
@@ -446,6 +454,7 @@ def build_report(
     rtol: float = 1e-9,
     dpi: int = 100,
     figures: bool = True,
+    png_files: Mapping[str, Path] | None = None,
 ) -> Path:
     """Write ``<run_dir>/report.html`` from the saved result and manifest.
 
@@ -461,6 +470,8 @@ def build_report(
         Resolution of the embedded figures [dots per inch].
     figures : bool
         Draw and embed the figures.
+    png_files : mapping of figure name to Path, optional
+        Figures already saved as PNG, embedded from their files (:func:`render_report`).
 
     Returns
     -------
@@ -473,5 +484,7 @@ def build_report(
         If ``run_dir`` is not a readable run directory.
     """
     run = load_run(run_dir)
-    text = render_report(run, window=window, rtol=rtol, dpi=dpi, figures=figures)
+    text = render_report(
+        run, window=window, rtol=rtol, dpi=dpi, figures=figures, png_files=png_files
+    )
     return write_html_atomic(run.directory / REPORT_NAME, text)
