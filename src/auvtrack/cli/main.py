@@ -6,6 +6,7 @@ manifest; exit codes signal failure (1: the run failed or diverged, 2: bad input
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -287,6 +288,34 @@ def run(
     console.print(
         f"[green]completed[/] {result.time[-1] - result.time[0]:.1f} s simulated in "
         f"{solver['wall_time_s']:.2f} s; {escape(solver['description'])}"
+    )
+
+
+@app.command("compile")
+def compile_cmd(
+    jobs: Annotated[int, typer.Option(help="processes at once (1: one process, in turn)")] = 2,
+) -> None:
+    """Compile the simulation kernels into numba's on-disk cache (two to three minutes), so
+    that the first run starts at once: after installing or upgrading, when building a
+    container image, or on each machine of a cluster that does not share the cache. What
+    is cached already is loaded, not compiled again."""
+    import numba
+
+    from auvtrack.experiments.warmup import compile_kernels
+
+    t0 = time.perf_counter()
+    try:
+        with console.status("compiling the simulation kernels"):
+            times = compile_kernels(jobs)
+    except ConfigError as exc:
+        _fail(exc)
+        return
+    for name, sec in times.items():
+        console.print(f"{name}: {sec:.1f} s")
+    where = numba.config.CACHE_DIR or "__pycache__ beside the package sources"
+    console.print(
+        f"[green]compiled[/] in {time.perf_counter() - t0:.1f} s; cache: {escape(str(where))}",
+        soft_wrap=True,
     )
 
 
