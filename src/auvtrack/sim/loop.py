@@ -7,8 +7,9 @@ nominal matrices = computed torque, or the PID baseline with its integral state)
 open-loop thrust schedule -> actuators (ideal: ``tau_t_b = tau_cmd_b``; or allocation
 ``f = B^+ tau_cmd_b`` with saturation, eq. (3), and the static thruster characteristic
 eq. (4)/(39) with axial inflow) -> vehicle (paper eqs. (1)-(2)) with cable force ``tau_c_b``
-and current ``vc_n`` (NED). :func:`control_signals` is the same wiring up to the vehicle;
-the engine calls it at the log times to record every signal. The integrators call these
+and current ``vc_n`` (NED). :func:`control_signals` evaluates the same wiring for its
+signals (the derivative is left unread); the engine calls it at the log times to record
+every signal. The integrators call these
 functions as compiled globals (numba caches them on disk; functions passed as arguments
 would defeat the cache).
 
