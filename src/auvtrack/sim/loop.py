@@ -449,12 +449,12 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
 
 @njit(cache=True)
 def control_signals(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> None:
-    """Everything up to the vehicle: environment, controller (its state derivative into
-    ``out[U_OFFSET:]``), actuators. Fills ctx workspaces tau_t, tau_c, vc_n and signals.
+    """The loop's signals at (t, x): environment, controller (its state derivative into
+    ``out[U_OFFSET:]``), actuators; fills ctx workspaces tau_t, tau_c, vc_n and signals.
 
-    It is :func:`system_rhs` with its result left unread (the vehicle's few flops more per
-    call), so that the wiring is compiled once, not a second time without the plant
-    (about 10 s of the first compile)."""
+    It is :func:`system_rhs` with its result left unread (the vehicle's derivative is
+    computed too, a few flops per call), so that the wiring is compiled once, not a second
+    time without the plant (about 14 s of the first compile)."""
     system_rhs(t, side, x, ctx, out)
 
 
