@@ -59,3 +59,22 @@ def test_monitors_chunk_by_chunk_equal_one_pass() -> None:
     for name in a.channels:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
     np.testing.assert_array_equal(a.time, b.time)
+
+
+def test_a_run_that_stops_early_keeps_only_its_logged_points() -> None:
+    """The channels are written into arrays of the whole run's length as the chunks come;
+    a run that stops early returns them cut to the points it logged, in arrays of their
+    own (not views that would keep the whole buffer alive)."""
+    over = ["integrator.log_interval=0.01", "actuators.mode=ideal", "integrator.kind=rk4"]
+    bad = simulate([*over, "controller.gamma_scale=1e6"], progress_every=0.1)
+    assert bad.status == "diverged"
+    n = bad.time.size
+    assert 1 < n < 201
+    for name, ch in bad.channels.items():
+        if ch.time is None:
+            assert ch.data.shape[0] == n, name
+            assert ch.data.base is None, name  # its own memory, not a view of the buffer
+        else:
+            assert ch.time[-1] <= bad.time[-1] + 1e-12, name
+    # the instants are the run's grid: 0, 0.01, ... up to the last before the failure
+    np.testing.assert_allclose(bad.time, 0.01 * np.arange(n), rtol=0, atol=1e-12)

@@ -381,7 +381,6 @@ def simulate(
                 "term": list(VDOT_TERMS),
             }
         )
-    pieces: list[tuple[np.ndarray, dict[str, Channel]]] = []
     gains = controller.gains.arrays() if isinstance(controller, SpeedGradient) else None
     monitor_s = [0.0]
 
@@ -418,7 +417,7 @@ def simulate(
             elif is_pid and reference is not None:
                 channels.update(pid_channels(reference, t_log, x_log))
         monitor_s[0] += _time.perf_counter() - w0
-        return t_log.copy(), channels
+        return t_log, channels
 
     wall0 = _time.perf_counter()
     integration_s = 0.0
@@ -457,6 +456,8 @@ def simulate(
         # chunks of whole log intervals, so a progress callback can follow the run and the
         # monitors are computed chunk by chunk (the full state is not kept for the whole
         # run); the result is the same bit for bit as one call
+        # x0, every log_every-th grid point and the last one
+        joined = _Joined(1 + n_steps // log_every + (1 if n_steps % log_every else 0))
         every = max(log_every, (round(progress_every / dt) // log_every) * log_every)
         chunk = max(log_every, min(every, MONITOR_CHUNK * log_every, n_steps + log_every))
         next_progress = every
@@ -488,7 +489,7 @@ def simulate(
             integration_s += _time.perf_counter() - w0
             substeps += sub
             if n_new:
-                pieces.append(monitors(t_buf[:n_new], x_buf[:n_new], n_log, status))
+                joined.add(*monitors(t_buf[:n_new], x_buf[:n_new], n_log, status))
                 x_start = x_buf[n_new - 1].copy()
             n_log += n_new
             if status != OK:
@@ -532,9 +533,10 @@ def simulate(
             if bad_pitch.size:
                 status, t_stop = SINGULAR_ATTITUDE, float(t_log[bad_pitch[0]])
                 t_log, x_log = t_log[: bad_pitch[0] + 1], x_log[: bad_pitch[0] + 1]
+        joined = _Joined(t_log.shape[0])
         for a in range(0, t_log.shape[0], MONITOR_CHUNK):
             b = min(t_log.shape[0], a + MONITOR_CHUNK)
-            pieces.append(monitors(t_log[a:b], x_log[a:b], a, status))
+            joined.add(*monitors(t_log[a:b], x_log[a:b], a, status))
     else:  # pragma: no cover - typed
         raise ConfigError("unknown integrator", key="integrator", value=integ)
     solver["wall_time_s"] = integration_s
@@ -553,7 +555,7 @@ def simulate(
     if chain is not None:
         state_names += [f"chain{i}.{j}" for i in range(chain.n) for j in range(N_CHAIN)]
     message = _status_message(status, t_stop, bad, state_names, pitch_margin)
-    channels, t_log = _join(pieces)
+    channels, t_log = joined.result()
     return SimulationResult(
         time=t_log,
         channels=channels,
@@ -608,19 +610,60 @@ def _status_message(status: int, t_stop: float, bad: int, names: list[str], marg
     )
 
 
-def _join(
-    pieces: list[tuple[np.ndarray, dict[str, Channel]]],
-) -> tuple[dict[str, Channel], np.ndarray]:
-    """The channels of consecutive chunks of log points as one, and their instants."""
-    out = {}
-    for name, ch in list(pieces[0][1].items()):
-        parts = [p[1].pop(name) for p in pieces]  # each chunk's copy is freed as it is joined
-        own = None
-        if ch.time is not None:
-            own = np.concatenate([c.time for c in parts if c.time is not None])
-        out[name] = replace(ch, data=np.concatenate([c.data for c in parts]), time=own)
-        del parts
-    return out, np.concatenate([p[0] for p in pieces])
+class _Joined:
+    """The channels of consecutive chunks of log points, written as the chunks come into
+    arrays of the whole run's length (``capacity`` log points).
+
+    Concatenating the chunks at the end would hold the run's channels twice for a moment,
+    and glibc keeps the chunks' freed memory in the process (they are small allocations,
+    not mapped pages): a 100 Hz case-study run then added twice its result to the resident
+    set. Channels with their own (coarser) instants are few points a chunk; they are joined
+    at the end.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.n = 0
+        self.t = np.empty(capacity)
+        self.full: dict[str, tuple[Channel, np.ndarray]] = {}
+        self.own: dict[str, list[Channel]] = {}
+        self.order: list[str] = []
+
+    def add(self, t_log: np.ndarray, channels: dict[str, Channel]) -> None:
+        a, b = self.n, self.n + t_log.shape[0]
+        if b > self.capacity:  # pragma: no cover - the capacity is exact
+            raise RuntimeError(f"{b} log points, more than the {self.capacity} expected")
+        self.t[a:b] = t_log
+        for name, ch in channels.items():
+            if name not in self.full and name not in self.own:
+                self.order.append(name)
+            if ch.time is not None:
+                self.own.setdefault(name, []).append(ch)
+                continue
+            if name not in self.full:
+                shape = (self.capacity, *ch.data.shape[1:])
+                self.full[name] = (ch, np.empty(shape, dtype=ch.data.dtype))
+            self.full[name][1][a:b] = ch.data
+        self.n = b
+
+    def result(self) -> tuple[dict[str, Channel], np.ndarray]:
+        """The joined channels and their instants (copied short when the run stopped early)."""
+
+        def cut(a: np.ndarray) -> np.ndarray:
+            return a if a.shape[0] == self.n else a[: self.n].copy()
+
+        out = {}
+        for name in self.order:
+            if name in self.full:
+                ch, data = self.full.pop(name)
+                out[name] = replace(ch, data=cut(data))
+            else:
+                parts = self.own.pop(name)
+                own = np.concatenate([c.time for c in parts if c.time is not None])
+                out[name] = replace(
+                    parts[0], data=np.concatenate([c.data for c in parts]), time=own
+                )
+        return out, cut(self.t)
 
 
 def _channels(
