@@ -10,8 +10,9 @@ state are taken from the engine's own kernel call 2 s into the mission (adaptive
 and thruster chains in motion). Each part runs in a compiled loop of N calls on the same
 arrays the loop uses; the time is CPU time of the thread, the best of 5 repeats, in us per
 call. The parts overlap (an indented row is part of the row above it), and the sum of the
-parts is below the total: the rest is the wiring (one reference-count update pair per array
-used across a kernel call, see the module docstring of auvtrack.sim.loop).
+parts is below the total: the rest is the wiring (copies into the signals workspace, the
+views of the state). Every part borrows its arrays as the loop does (auvtrack.sim.borrow: no
+reference-count updates).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from auvtrack.dynamics.schedules import schedule_value
 from auvtrack.experiments.scenario import build, load_scenario
 from auvtrack.guidance.reference import reference_eval
 from auvtrack.sim import engine, loop
+from auvtrack.sim.borrow import borrow
 from auvtrack.sim.integrators import RK4, MultirateRK4
 
 #: Simulated time [s] after which the state is taken.
@@ -82,6 +84,7 @@ def _system_rhs(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> f
 
 @njit
 def _time_inputs(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
+    x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
     vs, cs, p, tau_c, vc_n = ctx[1], ctx[3], ctx[6], ctx[8], ctx[9]
     s = 0.0
     for i in range(n):
@@ -95,6 +98,7 @@ def _time_inputs(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
 
 @njit
 def _reference(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
+    x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
     (br, coef, sinp), eta_r = ctx[11], ctx[13][0]
     s = 0.0
     for i in range(n):
@@ -105,6 +109,7 @@ def _reference(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> fl
 
 @njit
 def _speed_gradient(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
+    x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
     kp, kv, gamma, adapt, sigma = ctx[12]
     eta_r, vc_b = ctx[13]
     tau = ctx[16][loop.SIG_TAU_CMD : loop.SIG_TAU_CMD + 6]
@@ -123,6 +128,7 @@ def _speed_gradient(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) 
 
 @njit
 def _static_actuators(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
+    x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
     flags, sig, tau_t = ctx[0], ctx[16], ctx[7]
     b, b_pinv, f_max, pos, dirs, k1, k2, n_max = ctx[14]
     s = 0.0
@@ -137,6 +143,7 @@ def _static_actuators(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray
 
 @njit
 def _chains(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
+    x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
     sig, (ch, y) = ctx[16], ctx[17]
     n_thr = y.shape[1]
     c0 = ctx[0][loop.F_CHAIN]
@@ -153,6 +160,7 @@ def _chains(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float
 
 @njit
 def _plant(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
+    x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
     s = 0.0
     for _ in range(n):
         x[6] += 1e-15

@@ -39,6 +39,7 @@ from auvtrack.sim.integrators import (
     exponential_arrays,
     no_exponential,
     rk4_run,
+    rk4_workspace,
     solve_ivp_run,
 )
 from auvtrack.sim.loop import (
@@ -485,6 +486,7 @@ def simulate(
                 hist,
                 etd,
                 counts,
+                rk4_workspace(x0.shape[0], 0 if chain is None else chain.n),
             )
             integration_s += _time.perf_counter() - w0
             substeps += sub

@@ -15,16 +15,21 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numba import njit
-from scipy import sparse
-from scipy.integrate import solve_ivp
 from scipy.linalg import expm
+
+if TYPE_CHECKING:
+    from scipy import sparse
+
+# scipy.sparse and scipy.integrate are imported where the reference backend uses them: the
+# engine does not, and they are a third of a second of every process's start
 
 from auvtrack.actuators import motor
 from auvtrack.actuators import observer as obs
+from auvtrack.sim.borrow import borrow
 from auvtrack.sim.loop import (
     B_F_IDEAL,
     B_N_IDEAL,
@@ -695,6 +700,23 @@ def _etd_step(
     return 0
 
 
+def rk4_workspace(n: int, n_thrusters: int) -> tuple[np.ndarray, ...]:
+    """The work arrays of :func:`rk4_run` for n states and ``n_thrusters`` thruster chains:
+    x, x_next (n,), k (4, n), x_stage (n,), multirate workspace (5 n,), chain inputs w (5,
+    N_W, n_thrusters) and e^{Lh} z (2, n_thrusters N_CHAIN) (at least one thruster's
+    worth, so that the arrays exist without chains too)."""
+    m = max(1, n_thrusters)
+    return (
+        np.empty(n),
+        np.empty(n),
+        np.empty((4, n)),
+        np.empty(n),
+        np.empty(5 * n),
+        np.zeros((5, N_W, m)),
+        np.zeros((2, m * obs.N_CHAIN)),
+    )
+
+
 @njit(cache=True)
 def rk4_run(
     x0: np.ndarray,
@@ -713,6 +735,7 @@ def rk4_run(
     hist: np.ndarray,
     etd: Any,
     counts: np.ndarray,
+    work: Any,
 ) -> tuple[int, int, float, int, int]:
     """Integrate on the grid t0 + k dt (k = 0..n_steps, the last point moved to t_final),
     splitting a grid step at every breakpoint strictly inside it; log x at every
@@ -728,23 +751,26 @@ def rk4_run(
     ``etd`` non-empty (:func:`exponential_arrays` for the step ``dt``): the step of
     :class:`ExponentialRK4`, falling back to the multirate step where a voltage saturates
     and on steps shortened to a breakpoint. ``counts`` (3,) int64 receives the number of
-    exponential steps, of multirate steps for saturation and of shortened steps.
+    exponential steps, of multirate steps for saturation and of shortened steps. ``work``:
+    :func:`rk4_workspace`.
+
+    Every array argument is borrowed (:func:`auvtrack.sim.borrow.borrow`) at the top: the
+    caller owns them for the call, and the step functions and the right-hand side below
+    then update no reference counts.
 
     Returns
     -------
     status, n_logged, t_stop, bad_index, n_substeps
         ``bad_index`` is the first non-finite state component (or -1).
     """
+    x0, breaks, ctx, t_log, x_log, hist, etd, counts = borrow(
+        (x0, breaks, ctx, t_log, x_log, hist, etd, counts)
+    )
+    x, xn, k, xt, ws, w, ez = borrow(work)
     n = x0.shape[0]
-    x = x0.copy()
-    xn = np.empty(n)
-    k = np.empty((4, n))
-    xt = np.empty(n)
-    ws = np.empty(5 * n)
+    for i in range(n):
+        x[i] = x0[i]
     use_etd = etd[1].shape[0] > 0
-    n_thr = etd[1].shape[0]
-    w = np.zeros((5, N_W, max(1, n_thr)))
-    ez = np.zeros((2, max(1, n_thr) * obs.N_CHAIN))
     # False, typed as a plain bool: a literal False argument would make numba compile a
     # second specialization of _etd_step (numba compiles a callee once per literal value)
     have_k1 = n_steps < 0
@@ -907,6 +933,8 @@ def jacobian_sparsity(
     scipy.sparse.csc_matrix
         (n, n), int8, 1 where x'_i depends on x_j.
     """
+    from scipy import sparse
+
     hit = _SPARSITY_CACHE.get(id(ctx))
     if hit is not None and hit[0] is ctx and hit[1].shape[0] == x0.shape[0]:
         return hit[1]
@@ -953,6 +981,8 @@ def sparse_jacobian(
     The step of column j is sqrt(eps) max(1, |x_j|), fixed: unlike scipy's adaptive
     finite differences it cannot run away on columns that are locally zero.
     """
+    from scipy import sparse
+
     hit = _SPARSITY_CACHE.get(id(ctx))
     if hit is not None and hit[0] is ctx and hit[1] is pattern:
         groups = hit[2]
@@ -1061,6 +1091,8 @@ def solve_ivp_run(
     implicit methods get a Jacobian built on the structural sparsity pattern
     (:func:`jacobian_sparsity`, found once per context), as ``method.jacobian`` says.
     """
+    from scipy.integrate import solve_ivp
+
     n = x0.shape[0]
     pattern = None
     if method.implicit and method.jacobian != "dense":

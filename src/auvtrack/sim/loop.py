@@ -49,18 +49,16 @@ index  content
 
 Cost. The right-hand side runs millions of times per run, and its arithmetic is a few
 thousand flops, so what would otherwise dominate is avoided: no allocation (every workspace
-is in ``ctx``), no BLAS calls on 6-vectors, and few reference-count updates. Numba
-increments and decrements the count of every array variable that is alive across a call to
-a compiled function that is not inlined (an atomic operation each, ~10-20 ns on the 2-core
-x86 box). Hence: the kernels (the control law, the plant, the thruster chains) call only
-small functions that are inlined, and use ``error_model="numpy"`` (a callee that may raise
+is in ``ctx``), no BLAS calls on 6-vectors, and no reference-count updates.
+:func:`system_rhs` borrows its arrays (:mod:`auvtrack.sim.borrow`): numba would otherwise
+increment and decrement the count of every array variable (an atomic instruction each,
+10-20 ns on the 2-core x86 box; about 190 of them per call before they were borrowed, 20 %
+of a call). The kernels (the control law, the plant, the thruster chains) call only small
+functions that are inlined, and use ``error_model="numpy"`` (a callee that may raise
 ZeroDivisionError keeps a status branch after it, which has the same cost as a call);
-:func:`_wiring` takes every array out of ``ctx`` at its top, before the first call (``ctx``
-is then dead and costs nothing), evaluates the functions of time (schedules, current,
-reference) first so that their tables are dead before the first call too, and calls the
-kernels itself (an inlined helper holds a second reference to each array argument for the
-length of its body). What remains is one count update pair per array used after the first
-kernel call. benchmarks/bench_rhs.py prints the cost per call and of its parts.
+:func:`_wiring` takes every array out of ``ctx`` at its top and evaluates the functions of
+time (schedules, current, reference) first. benchmarks/bench_rhs.py prints the cost per call
+and of its parts.
 
 State: x = [eta (6), v (6)] (Euler) or [p (3), q (4), v (6)] (quaternion); with the speed
 gradient law (and computed torque) x = [eta (6), v (6), U_1..U_17 (17 x 36, row-major)];
@@ -86,6 +84,7 @@ from auvtrack.dynamics.environment import current_at
 from auvtrack.dynamics.kinematics import rotation_nb
 from auvtrack.dynamics.schedules import PackedSchedule, schedule_value
 from auvtrack.guidance.reference import reference_eval
+from auvtrack.sim.borrow import borrow
 
 __all__ = ["SAT_CLIP", "SAT_NONE", "SAT_SCALE"]
 
@@ -460,8 +459,11 @@ def control_signals(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndar
 
 @njit(cache=True)
 def system_rhs(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> bool:
-    """x' of the whole system at (t, x); False when the model cannot be evaluated."""
-    return _wiring(t, side, x, ctx, out)
+    """x' of the whole system at (t, x); False when the model cannot be evaluated.
+
+    Its arrays are borrowed (:func:`auvtrack.sim.borrow.borrow`): the wiring updates no
+    reference counts, whoever the caller."""
+    return _wiring(t, side, borrow(x), borrow(ctx), borrow(out))
 
 
 @njit(cache=True)
