@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from auvtrack.dynamics.environment import Current, Wrench
 from auvtrack.dynamics.variations import (
@@ -15,7 +18,7 @@ from auvtrack.dynamics.variations import (
 )
 from auvtrack.dynamics.vehicle import load_vehicle
 from auvtrack.sim.engine import InitialState, simulate
-from auvtrack.sim.integrators import RK4, ScipyReference
+from auvtrack.sim.integrators import RK4, ScipyReference, _finite_index
 
 #: The accuracy the engine claims for RK4 at its default step (VERIFIED_ACCURACY).
 RK4_DEFAULT_POSITION_TOL = 1e-6
@@ -121,3 +124,25 @@ def test_jump_between_grid_points_is_hit_exactly() -> None:
     r = simulate(veh, integrator=RK4(dt=0.1), **kw)
     assert r.solver["steps"] == 51  # 50 grid steps, one split at the jump
     assert r.solver["breakpoints"] == 1
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    finite=arrays(np.float64, st.integers(0, 800), elements=st.floats(-1e308, 1e308)),
+    spoil=st.lists(
+        st.tuples(
+            st.floats(0.0, 1.0, exclude_max=True), st.sampled_from([np.inf, -np.inf, np.nan])
+        ),
+        max_size=3,
+    ),
+)
+def test_the_step_check_finds_the_first_non_finite_entry(
+    finite: np.ndarray, spoil: list[tuple[float, float]]
+) -> None:
+    """_finite_index (one SIMD pass, then a search) against numpy's isfinite: finite arrays
+    (the largest numbers included) with up to three entries made inf, -inf or nan."""
+    values = finite.copy()
+    for where, what in spoil if values.size else []:
+        values[int(where * values.size)] = what
+    bad = np.flatnonzero(~np.isfinite(values))
+    assert _finite_index(values) == (int(bad[0]) if bad.size else -1)

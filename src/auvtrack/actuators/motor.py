@@ -833,7 +833,15 @@ def thruster_rhs(t: float, x: np.ndarray, u: np.ndarray, p: np.ndarray, out: np.
     out : (4,) float
         Receives x'. For L = 0, out[0] = 0 (the current is algebraic).
     """
-    e = u[U_NR] - x[X_N]
+    shaft_loop_rhs(x, u[U_NR], u[U_VA], p, out)
+
+
+@njit(cache=True, inline="always")
+def shaft_loop_rhs(x: np.ndarray, n_r: float, v_a: float, p: np.ndarray, out: np.ndarray) -> float:
+    """:func:`thruster_rhs` with the inputs as numbers (the thruster chains call it with no
+    input array to fill); returns the unsaturated PID output u_c [V]
+    (:func:`controller_voltage`)."""
+    e = n_r - x[X_N]
     u_c = p[P_KP] * e + x[X_INT] + p[P_KD] / p[P_TD] * (e - x[X_W])
     u_max = p[P_UMAX]
     u_a = min(max(u_c, -u_max), u_max)
@@ -844,13 +852,14 @@ def thruster_rhs(t: float, x: np.ndarray, u: np.ndarray, p: np.ndarray, out: np.
     else:
         i_a = (u_a - p[P_KE] * n) / p[P_R]
         out[X_I] = 0.0
-    q = abs(n) * (p[P_KQ1] * n - p[P_KQ2] * u[U_VA])
+    q = abs(n) * (p[P_KQ1] * n - p[P_KQ2] * v_a)
     out[X_N] = (p[P_KT] * i_a - p[P_B] * n - q) / p[P_J]
     di = p[P_KI] * e
     if p[P_AW] == AW_BACK_CALCULATION:
         di += (u_a - u_c) / p[P_TT]
     out[X_INT] = di
     out[X_W] = (e - x[X_W]) / p[P_TD]
+    return u_c
 
 
 @njit(cache=True)

@@ -428,15 +428,13 @@ def chain_rhs(
         y_out[Y_N_IDEAL, i] = n_id
         y_out[Y_G3N, i] = y0
         y_out[Y_N_R, i] = e_c + y0 if flags[0] == 1.0 else n_id
-    u = np.empty(2)
     for i in range(n_thr):
         o = i * N_CHAIN
         pi = p[i]
-        u[motor.U_NR] = y_out[Y_N_R, i]
-        u[motor.U_VA] = va_true[i]
         zp = z[o + C_PLANT : o + C_PLANT + motor.N_STATES]
-        motor.thruster_rhs(0.0, zp, u, pi, out[o + C_PLANT : o + C_PLANT + motor.N_STATES])
-        u_c = motor.controller_voltage(zp, u, pi)
+        u_c = motor.shaft_loop_rhs(
+            zp, y_out[Y_N_R, i], va_true[i], pi, out[o + C_PLANT : o + C_PLANT + motor.N_STATES]
+        )
         u_max = pi[motor.P_UMAX]
         y_out[Y_F, i] = static_thrust(zp[motor.X_N], va_true[i], pi[motor.P_K1], pi[motor.P_K2])
         y_out[Y_U_A, i] = min(max(u_c, -u_max), u_max)
