@@ -213,6 +213,23 @@ def test_each_schedule_kind_follows_its_closed_form() -> None:
     assert dq33("ramp", 15.0, delta=d, start=10.0, end=30.0) == pytest.approx(25.0)
 
 
+def test_parameters_at_many_instants_are_those_at_each(rexrov) -> None:
+    """Schedule.values (one compiled loop, the monitors' path) equals value(t) at each
+    instant, bit for bit, on and between the jumps of a pickup and through sloshing."""
+    veh = rexrov.with_variations(
+        SamplePickup(time=20.0, mass=80.0, position=(1.0, 0.3, 0.4)),
+        Sloshing(start=10.0, stop=45.0, mass=60.0, position=(0.2, 0.0, 0.1), amplitude=0.15,
+                 frequency_hz=0.35),
+    )
+    ts = np.concatenate([np.linspace(0.0, 60.0, 601), [10.0, 20.0, 45.0, np.nextafter(20.0, 0.0)]])
+    many = veh.schedule.values(ts)
+    each = np.array([veh.parameters(t) for t in ts])
+    assert np.array_equal(many, each)
+    # and the pickup is in it: the mass jumps by 80 kg at t = 20 s, not before
+    m = veh.schedule.values(np.array([np.nextafter(20.0, 0.0), 20.0]))[:, 0]
+    assert m[1] - m[0] == pytest.approx(80.0)
+
+
 def test_mass_and_volume_schedules_have_physical_meaning() -> None:
     veh0 = load_vehicle("rexrov")
     pos = (0.4, 0.0, 0.6)

@@ -122,6 +122,14 @@ class PackedSchedule:
         schedule_value(t, t if side is None else side, *self.arrays, out)
         return out
 
+    def values(self, times: np.ndarray) -> np.ndarray:
+        """p(t) at each of ``times`` (right-continuous), (n, len(p0)): :meth:`value` in one
+        compiled loop (the monitors take p at every log point)."""
+        ts = np.ascontiguousarray(times, dtype=float)
+        out = np.empty((ts.shape[0], self.p0.shape[0]))
+        schedule_values(ts, *self.arrays, out)
+        return out
+
     def rate(self, t: float, side: float | None = None) -> np.ndarray:
         """dp/dt of the smooth part (jumps excluded) [units of p per s]."""
         out = np.empty_like(self.p0)
@@ -210,6 +218,23 @@ def schedule_value(
             f = f * f
         for k in range(ptr[j], ptr[j + 1]):
             out[idx[k]] += val[k] * f
+
+
+@njit(cache=True, error_model="numpy")
+def schedule_values(
+    ts: np.ndarray,
+    p0: np.ndarray,
+    kind: np.ndarray,
+    par: np.ndarray,
+    power: np.ndarray,
+    ptr: np.ndarray,
+    idx: np.ndarray,
+    val: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """p(t) at every t of ``ts`` (side = t: right-continuous) into the rows of ``out``."""
+    for i in range(ts.shape[0]):
+        schedule_value(ts[i], ts[i], p0, kind, par, power, ptr, idx, val, out[i])
 
 
 @njit(cache=True, error_model="numpy")

@@ -684,7 +684,7 @@ def _channels(
         for i in range(n):
             euler_from_quaternion(x_log[i, 3:7], eta[i, 3:6])
         nu = x_log[:, 7:13]
-    ps = np.array([vehicle.parameters(t) for t in t_log]).reshape(n, mdl.N_P)
+    ps = vehicle.schedule.values(t_log).reshape(n, mdl.N_P)
     mass = ps[:, mdl.P_M]
     r_g = ps[:, mdl.P_H : mdl.P_H + 3] / mass[:, None]
     r_b = ps[:, mdl.P_BR : mdl.P_BR + 3] / ps[:, mdl.P_B][:, None]
