@@ -309,17 +309,17 @@ def _chain_sweep(
     z: np.ndarray,
     z_mid: np.ndarray,
     ws: np.ndarray,
+    ut: np.ndarray,
 ) -> None:
     """Integrate the chains from z0 over one outer step of size h with m RK4 sub-steps,
     inputs u(theta) on theta in [0, 1]: the quadratic through (0, u0), (1/2, um), (1, u1)
     or (``quadratic`` False) linear u0 + theta um (um a slope per step). z: the end state;
-    z_mid: the state at theta = 1/2."""
+    z_mid: the state at theta = 1/2; ws (5, nz) and ut (3, n_thr): workspace."""
     ch, y = ctx[17]
     nz = z0.shape[0]
     n_thr = u0.shape[1]
     k = ws[0:4]
     zt = ws[4]
-    ut = np.empty((3, n_thr))
     for i in range(nz):
         z[i] = z0[i]
     hs = h / m
@@ -368,23 +368,30 @@ def _mr_step(
 ) -> bool:
     """One multirate RK4 step (:class:`MultirateRK4`). ``hist`` (3, 3, n): u at the previous
     step start, the current u0, and [0, 0, 0] = 1 when the previous one is valid, [0, 1, 0]
-    its step."""
+    its step. ``ws``: the multirate workspace of :func:`rk4_workspace` (every array of the
+    step is a view into it: nothing is allocated)."""
     n = x.shape[0]
     c0 = ctx[0][F_CHAIN]
     nz = n - c0
     n_thr = nz // obs.N_CHAIN
     z0 = x[c0:]
-    z_end = np.empty(nz)
-    z_mid = np.empty(nz)
     cw = ws[0 : 5 * nz].reshape(5, nz)
-    u0 = np.empty((3, n_thr))
-    um = np.empty((3, n_thr))
-    u1 = np.empty((3, n_thr))
+    z_end = ws[5 * nz : 6 * nz]
+    z_mid = ws[6 * nz : 7 * nz]
+    q = 3 * n_thr
+    o = 7 * nz
+    u0 = ws[o : o + q].reshape(3, n_thr)
+    um = ws[o + q : o + 2 * q].reshape(3, n_thr)
+    u1 = ws[o + 2 * q : o + 3 * q].reshape(3, n_thr)
+    slope = ws[o + 3 * q : o + 4 * q].reshape(3, n_thr)
+    ut = ws[o + 4 * q : o + 5 * q].reshape(3, n_thr)
     if not system_rhs(t, side, x, ctx, k[0]):
         return False
     _chain_inputs(ctx, u0)
     # predictor: u extrapolated linearly from the previous step
-    slope = np.zeros((3, n_thr))
+    for a in range(3):
+        for i in range(n_thr):
+            slope[a, i] = 0.0
     if hist[2, 0, 0] == 1.0:
         for a in range(3):
             for i in range(n_thr):
@@ -397,7 +404,7 @@ def _mr_step(
     # the flags as plain bools, not the literals False/True: one compiled _chain_sweep
     # instead of one per literal value
     linear = m < 0
-    _chain_sweep(z0, h, m, u0, slope, u0, linear, ctx, z_end, z_mid, cw)
+    _chain_sweep(z0, h, m, u0, slope, u0, linear, ctx, z_end, z_mid, cw, ut)
     for it in range(2):
         for i in range(c0):
             xt[i] = x[i] + 0.5 * h * k[0, i]
@@ -424,7 +431,7 @@ def _mr_step(
             break
         _chain_inputs(ctx, u1)
         # corrector: the chains again, inputs through the stage values
-        _chain_sweep(z0, h, m, u0, um, u1, not linear, ctx, z_end, z_mid, cw)
+        _chain_sweep(z0, h, m, u0, um, u1, not linear, ctx, z_end, z_mid, cw, ut)
     for i in range(c0):
         out[i] = x[i] + h / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
     for i in range(nz):
@@ -714,16 +721,18 @@ def _etd_step(
 
 def rk4_workspace(n: int, n_thrusters: int) -> tuple[np.ndarray, ...]:
     """The work arrays of :func:`rk4_run` for n states and ``n_thrusters`` thruster chains:
-    x, x_next (n,), k (4, n), x_stage (n,), multirate workspace (5 n,), chain inputs w (5,
-    N_W, n_thrusters) and e^{Lh} z (2, n_thrusters N_CHAIN) (at least one thruster's
-    worth, so that the arrays exist without chains too)."""
+    x, x_next (n,), k (4, n), x_stage (n,), the multirate step's workspace (7 nz + 15
+    n_thrusters, nz = N_CHAIN n_thrusters: chain stages, end and midpoint states, five
+    (3, n_thrusters) input tables), chain inputs w (5, N_W, n_thrusters) and e^{Lh} z (2,
+    n_thrusters N_CHAIN) (at least one thruster's worth, so that the arrays exist without
+    chains too)."""
     m = max(1, n_thrusters)
     return (
         np.empty(n),
         np.empty(n),
         np.empty((4, n)),
         np.empty(n),
-        np.empty(5 * n),
+        np.empty(7 * m * obs.N_CHAIN + 15 * m),
         np.zeros((5, N_W, m)),
         np.zeros((2, m * obs.N_CHAIN)),
     )
