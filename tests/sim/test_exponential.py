@@ -110,23 +110,24 @@ def test_phi_functions_against_their_series_and_eigenvalues() -> None:
 def test_fast_engine_matches_dop853_through_a_mass_jump() -> None:
     """3 s of the case study (full thrusters, observer) with a 60 kg pickup at 1.2345 s:
     exponential RK4 at its default step (10 ms) against DOP853 (rtol = atol = 1e-10).
-    Measured: 5.5e-7 m (in the start-up transient), 3.6e-6 rad (30 ms after the jump),
-    within issue 7's 1e-4 m and 1e-5 rad."""
+    Measured: 3.8e-7 m, 4.1e-7 rad (3.6e-6 rad 30 ms after the jump before the steps
+    recomputed for saturation were split into multirate steps of 5 ms), within issue 7's
+    1e-4 m and 1e-5 rad."""
     over = ["duration=3.0", pickup(1.2345), "integrator.log_interval=0.01"]
     r = run(over, DEFAULT)
     ref = run(over, TIGHT)
     assert r.status == ref.status == "completed"
     pos, att = max_dev(r, ref)
-    assert pos < 1e-6 and att < 5e-6
+    assert pos < 1e-6 and att < 1e-6
     assert r.solver["exponential_steps"] > 0.9 * r.solver["steps"]
-    # the shaft rates, which the exponential step integrates: within 3 % of their range in
-    # the 10 ms after the jump (measured 1.3 rad/s of 50, 2.7 %; multirate RK4 at the same
-    # step 1.1 rad/s), within 5e-4 of it from 0.4 s after the start and after the jump
+    # the shaft rates, which the exponential step integrates: within 2.5 % of their range
+    # in the 10 ms after the jump (measured 0.82 rad/s of 50, 1.7 %; 2.7 % with unsplit
+    # multirate steps), within 5e-4 of it from 0.4 s after the start and after the jump
     # (measured < 0.01 rad/s)
     n, n_ref = r["n_thr"], ref["n_thr"]
     span = np.abs(n_ref).max()
     err = np.abs(n - n_ref).max(axis=1)
-    assert err.max() < 0.03 * span
+    assert err.max() < 0.025 * span
     settled = ((r.time > 0.4) & (r.time < 1.2345)) | (r.time > 1.2345 + 0.4)
     assert err[settled].max() < 5e-4 * span
 
@@ -134,8 +135,9 @@ def test_fast_engine_matches_dop853_through_a_mass_jump() -> None:
 def test_fast_engine_through_voltage_saturation() -> None:
     """2 s starting 1.5 m off the path: the allocation saturates and so do the armature
     voltages (0.3 ms per thruster in the reference). The steps that find a voltage near
-    its limit are taken by the multirate step; against DOP853 (1e-10) the pose stays
-    within issue 7's targets (measured 3.2e-5 m, 5.4e-6 rad)."""
+    its limit are taken by two multirate steps of 5 ms each; against DOP853 (1e-10) the
+    pose stays within issue 7's targets (measured 3.3e-6 m, 1.0e-6 rad; 3.2e-5 m, 5.4e-6
+    rad with one multirate step of 10 ms)."""
     over = [
         "duration=2.0",
         "integrator.log_interval=0.01",
@@ -144,18 +146,28 @@ def test_fast_engine_through_voltage_saturation() -> None:
     r = run(over, DEFAULT)
     ref = run(over, TIGHT)
     assert ref["saturation_time"][-1].max() > 0.0  # the reference saturates
-    assert r.solver["multirate_steps_saturation"] > 0
+    n_sat = r.solver["multirate_steps_saturation"]
+    assert n_sat > 0
+    # each recomputed 10 ms step is two multirate steps of 5 ms (no breakpoint inside 2 s)
+    assert r.solver["fallback_split"] == 2
+    assert r.solver["multirate_substeps"] == 2 * n_sat
+    assert r.solver["nfev"] == 4 * r.solver["exponential_steps"] + 7 * 2 * n_sat
     pos, att = max_dev(r, ref)
     assert pos < 1e-4 and att < 1e-5
 
 
 def test_exponential_rk4_observed_order() -> None:
     """Full thrusters, the first second (zero-thrust crossings near 0.25 s), dt = 0.02 to
-    0.00125 s. Krogstad's scheme has stiff order 3 in general (Hochbruck and Ostermann
-    2010) and 4 on smooth problems; the zero crossings of n_ideal = sign(f) sqrt(|f|/K1)
-    cost order at large steps (measured 2.4, 2.9, 3.8 as the step halves)."""
+    0.00125 s, every step one step of dt (a step recomputed for saturation by one
+    multirate step of dt: ``fallback_step = dt``). Krogstad's scheme has stiff order 3 in
+    general (Hochbruck and Ostermann 2010) and 4 on smooth problems; the zero crossings of
+    n_ideal = sign(f) sqrt(|f|/K1) cost order at large steps (measured 2.4, 2.9, 3.8 as
+    the step halves). With the engine's recomputed steps split at dt / 2 the orders come
+    out 1.4, 2.6, 3.3: which steps are recomputed changes with dt (more at 20 ms, where
+    the stage values overshoot), so that family does not converge smoothly, though each
+    member is more accurate (test_fast_engine_through_voltage_saturation)."""
     steps = (0.02, 0.01, 0.005, 0.0025, 0.00125)
-    results = [run(["duration=1.0"], ExponentialRK4(dt=dt)) for dt in steps]
+    results = [run(["duration=1.0"], ExponentialRK4(dt=dt, fallback_step=dt)) for dt in steps]
     assert all(r.ok for r in results)
     orders = self_orders(results)
     assert np.all((orders > 2.2) & (orders < 4.5)), orders
@@ -208,10 +220,17 @@ def test_non_finite_values_stop_the_fast_engine_with_a_status() -> None:
     """With full thrusters every input saturates (allocation, n_max, armature voltage), so
     no gain makes the model itself blow up (Gamma x 1e12 completes); a step far beyond the
     stability of the explicit vehicle part does: 5 s, where the quadratic drag's RK4
-    stability ends. The run stops at the first non-finite state, names it and keeps only
-    finite log points."""
+    stability ends, with the steps recomputed for saturation as one multirate step of 5 s
+    (multirate steps of 5 ms, the default, rescue the run). The run stops at the first
+    non-finite state, names it and keeps only finite log points."""
     spec, _ = load_scenario(
-        "paper-case-study", ["integrator.dt=5.0", "integrator.log_interval=5.0", "duration=100.0"]
+        "paper-case-study",
+        [
+            "integrator.dt=5.0",
+            "integrator.fallback_step=5.0",
+            "integrator.log_interval=5.0",
+            "duration=100.0",
+        ],
     )
     r = run_scenario(spec)
     assert r.status == "diverged" and not r.ok

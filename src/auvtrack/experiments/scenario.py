@@ -130,6 +130,7 @@ class IntegratorSpec(Frozen):
     dt: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
     substeps: int | None = Field(default=None, ge=2, multiple_of=2)
     saturation_margin: float = Field(default=0.9, gt=0.0, le=1.0)
+    fallback_step: float = Field(default=0.005, gt=0.0, allow_inf_nan=False)
     method: Literal["DOP853", "RK45", "Radau", "LSODA", "BDF"] = "DOP853"
     rtol: float = Field(default=1e-10, gt=0.0)
     atol: float = Field(default=1e-10, gt=0.0)
@@ -338,7 +339,10 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
     integrator: Any
     if i.kind == "exponential_rk4":
         integrator = ExponentialRK4(
-            dt=i.step, substeps=i.substeps or 0, saturation_margin=i.saturation_margin
+            dt=i.step,
+            substeps=i.substeps or 0,
+            saturation_margin=i.saturation_margin,
+            fallback_step=i.fallback_step,
         )
     elif i.kind == "rk4":
         integrator = RK4(dt=i.step)

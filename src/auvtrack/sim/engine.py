@@ -101,9 +101,10 @@ VERIFIED_ACCURACY = {
     ),
     "exponential_rk4+full": (
         "closed loop with full thruster dynamics and observer, exponential RK4 (Krogstad) at "
-        "dt = 0.01 s against solve_ivp DOP853 (rtol = atol = 1e-10): 3 s through a 60 kg "
-        "pickup 5.5e-7 m, 3.6e-6 rad; 2 s with saturating allocation and voltages 3.2e-5 m, "
-        "5.4e-6 rad (tests/sim/test_exponential.py, docs/numerics.md)"
+        "dt = 0.01 s, saturated steps by multirate RK4 steps of 5 ms, against solve_ivp "
+        "DOP853 (rtol = atol = 1e-10): 3 s through a 60 kg pickup 3.8e-7 m, 4.1e-7 rad; 2 s "
+        "with saturating allocation and voltages 3.3e-6 m, 1.0e-6 rad "
+        "(tests/sim/test_exponential.py, docs/numerics.md)"
     ),
 }
 
@@ -443,8 +444,14 @@ def simulate(
                 raise ConfigError(
                     "must be in (0, 1]", key="saturation_margin", value=integ.saturation_margin
                 )
-            etd = exponential_arrays(ctx, dt, integ.saturation_margin)
-        counts = np.zeros(3, dtype=np.int64)
+            if not (integ.fallback_step > 0.0 and math.isfinite(integ.fallback_step)):
+                raise ConfigError(
+                    "must be a finite number > 0", key="fallback_step", value=integ.fallback_step
+                )
+            etd = exponential_arrays(
+                ctx, dt, integ.saturation_margin, integ.fallback_split
+            )
+        counts = np.zeros(4, dtype=np.int64)
         # the last step is shortened when the duration is not a whole number of steps
         n_steps = max(1, math.ceil(duration / dt - 1e-9))
         log_every = round(log_interval / dt)
@@ -504,13 +511,15 @@ def simulate(
         if isinstance(integ, MultirateRK4):
             solver.update(chain_substeps=chain_sub, nfev=7 * int(substeps))
         if isinstance(integ, ExponentialRK4):
-            n_exp, n_sat, n_short = (int(c) for c in counts)
+            n_exp, n_sat, n_short, n_mr = (int(c) for c in counts)
             solver.update(
                 chain_substeps=chain_sub,
+                fallback_split=integ.fallback_split,
                 exponential_steps=n_exp,
                 multirate_steps_saturation=n_sat,
                 multirate_steps_shortened=n_short,
-                nfev=4 * n_exp + 7 * (n_sat + n_short),
+                multirate_substeps=n_mr,
+                nfev=4 * n_exp + 7 * n_mr,
             )
     elif isinstance(integ, ScipyReference):
         n_log = math.floor(duration / log_interval + 1e-9) + 1

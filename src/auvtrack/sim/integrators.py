@@ -164,6 +164,12 @@ class ScipyReference:
 #: (RK4 is stable on the chains up to about 2.5e-4 s: docs/numerics.md).
 CHAIN_STEP = 2.5e-4
 
+#: Largest step of the multirate RK4 steps that replace an exponential step [s]: a step
+#: recomputed for saturation (or shortened to a breakpoint) is taken as ceil(h /
+#: FALLBACK_STEP) multirate steps, the setting of :class:`MultirateRK4` that is verified
+#: (5 ms with 20 chain sub-steps; docs/numerics.md, "Exponential RK4").
+FALLBACK_STEP = 0.005
+
 #: Steps of :class:`ExponentialRK4` by name (``integrator.preset`` of a scenario): the
 #: accuracy each gives on the case study is in docs/numerics.md.
 EXPONENTIAL_PRESETS = {"accurate": 0.0025, "default": 0.01, "fast": 0.02}
@@ -189,41 +195,55 @@ class ExponentialRK4:
     Voltage saturation makes the chain nonlinear and stiff in N (the back-calculation
     anti-windup term), which an explicit N cannot take at a step of milliseconds: a step
     in which any stage, or the step's end, finds an armature voltage above
-    ``saturation_margin`` of its limit is recomputed by the multirate RK4 step
-    (:class:`MultirateRK4`, chains sub-cycled ``substeps`` times), as are steps shortened
-    to land on a breakpoint (a parameter jump, the final instant). Without full thrusters
-    (no chains) the scheme is classical RK4 at ``dt``.
+    ``saturation_margin`` of its limit is recomputed by multirate RK4 steps
+    (:class:`MultirateRK4`, chains sub-cycled ``substeps`` times) of at most
+    ``fallback_step``, as are steps shortened to land on a breakpoint (a parameter jump,
+    the final instant). Without full thrusters (no chains) the scheme is classical RK4 at
+    ``dt``.
 
     Attributes
     ----------
     dt : float
         Step [s] (:data:`EXPONENTIAL_PRESETS` names three).
     substeps : int
-        Chain sub-steps of the multirate RK4 steps that replace saturated or shortened
-        steps (even, >= 2); 0: chain steps of at most :data:`CHAIN_STEP`.
+        Chain sub-steps of each multirate RK4 step that replaces (a part of) a saturated or
+        shortened step (even, >= 2); 0: chain steps of at most :data:`CHAIN_STEP`.
     saturation_margin : float
         Fraction of the armature voltage limit above which a step is recomputed (0, 1].
+    fallback_step : float
+        Largest step of the multirate RK4 steps that recompute a step [s]
+        (:data:`FALLBACK_STEP`).
     """
 
     dt: float = 0.01
     substeps: int = 0
     saturation_margin: float = 0.9
+    fallback_step: float = FALLBACK_STEP
     name: Literal["exponential_rk4"] = "exponential_rk4"
 
     @property
+    def fallback_split(self) -> int:
+        """Multirate RK4 steps per recomputed step of ``dt``: the fewest of at most
+        ``fallback_step`` each."""
+        return max(1, math.ceil(self.dt / self.fallback_step - 1e-9))
+
+    @property
     def chain_substeps(self) -> int:
-        """``substeps``, or (0) the fewest even number with chain steps <= 0.25 ms."""
+        """Chain sub-steps per multirate step: ``substeps``, or (0) the fewest even number
+        with chain steps <= 0.25 ms."""
         if self.substeps:
             return self.substeps
-        m = math.ceil(self.dt / CHAIN_STEP - 1e-9)
+        m = math.ceil(self.dt / self.fallback_split / CHAIN_STEP - 1e-9)
         return max(2, m + (m % 2))
 
     def describe(self) -> str:
+        h = self.dt / self.fallback_split
         return (
             f"exponential RK4 (Krogstad), fixed step {self.dt:g} s, thruster chains' linear "
             "part exact; steps with an armature voltage above "
             f"{self.saturation_margin:g} of its limit, and steps shortened to a breakpoint, "
-            f"by multirate RK4 with chains sub-cycled at {self.dt / self.chain_substeps:g} s"
+            f"by multirate RK4 steps of at most {h:g} s with chains sub-cycled at "
+            f"{h / self.chain_substeps:g} s"
         )
 
 
@@ -510,7 +530,7 @@ def phi_functions(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
 
 
 def exponential_arrays(
-    ctx: Any, h: float, saturation_margin: float
+    ctx: Any, h: float, saturation_margin: float, fallback_split: int = 1
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The arrays of the exponential step of size h (:class:`ExponentialRK4`) for the
     chains of ``ctx`` (empty without full thrusters).
@@ -529,8 +549,11 @@ def exponential_arrays(
 
     Returns
     -------
-    (e^{Lh/2} (n, 14, 14), e^{Lh} (n, 14, 14), G (n, 7, 14, N_W), [saturation_margin])
-        G holds the products with B in the order of :data:`G_A` .. :data:`G_W4`.
+    (e^{Lh/2} (n, 14, 14), e^{Lh} (n, 14, 14), G (n, 7, 14, N_W),
+    [saturation_margin, fallback_split])
+        G holds the products with B in the order of :data:`G_A` .. :data:`G_W4`;
+        ``fallback_split``: multirate steps per recomputed step of h
+        (:attr:`ExponentialRK4.fallback_split`).
     """
     ch = ctx[17][0]
     n_thr = ch[0].shape[0]
@@ -542,7 +565,7 @@ def exponential_arrays(
         lin, b = chain_linear_part(ch)
         for i in range(n_thr):
             e_half[i], e_full[i], g[i] = _exponential_block(lin[i], b[i], h)
-    return e_half, e_full, g, np.array([float(saturation_margin)])
+    return e_half, e_full, g, np.array([float(saturation_margin), float(fallback_split)])
 
 
 _BLOCK_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -579,7 +602,7 @@ def _exponential_block(
 def no_exponential() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The ``etd`` argument of :func:`rk4_run` for the other fixed-step integrators."""
     nc = obs.N_CHAIN
-    return np.zeros((0, nc, nc)), np.zeros((0, nc, nc)), np.zeros((0, 7, nc, N_W)), np.ones(1)
+    return np.zeros((0, nc, nc)), np.zeros((0, nc, nc)), np.zeros((0, 7, nc, N_W)), np.ones(2)
 
 
 @njit(cache=True)
@@ -770,10 +793,11 @@ def rk4_run(
     ``chain_substeps`` > 0: the multirate step of :class:`MultirateRK4` with that many chain
     sub-steps (``hist`` (3, 3, n_thrusters) carries the chain inputs between calls). With
     ``etd`` non-empty (:func:`exponential_arrays` for the step ``dt``): the step of
-    :class:`ExponentialRK4`, falling back to the multirate step where a voltage saturates
-    and on steps shortened to a breakpoint. ``counts`` (3,) int64 receives the number of
-    exponential steps, of multirate steps for saturation and of shortened steps. ``work``:
-    :func:`rk4_workspace`.
+    :class:`ExponentialRK4`, falling back to multirate steps where a voltage saturates and
+    on steps shortened to a breakpoint: a step of h is then taken as ceil(h / dt
+    fallback_split) multirate steps (``etd[3][1]``). ``counts`` (4,) int64 receives the
+    number of exponential steps, of steps recomputed for saturation, of shortened steps,
+    and of the multirate steps these took. ``work``: :func:`rk4_workspace`.
 
     Every array argument is borrowed (:func:`auvtrack.sim.borrow.borrow`) at the top: the
     caller owns them for the call, and the step functions and the right-hand side below
@@ -832,7 +856,21 @@ def rk4_run(
                     if code == 2:
                         counts[1 if abs(h - dt) <= 1e-9 * dt else 2] += 1
                         hist[2, 0, 0] = 0.0
-                        ok = _mr_step(t, h, side, x, ctx, chain_substeps, hist, k, xt, xn, ws)
+                        # in multirate steps of at most dt / fallback_split, all on this
+                        # step's side of any breakpoint
+                        n_mr = max(1, math.ceil(etd[3][1] * h / dt - 1e-9))
+                        h_mr = h / n_mr
+                        for j in range(n_mr):
+                            t_j = t + j * h_mr
+                            h_j = h_mr if j < n_mr - 1 else t_end - t_j
+                            ok = _mr_step(
+                                t_j, h_j, side, x, ctx, chain_substeps, hist, k, xt, xn, ws
+                            )
+                            if not ok or j == n_mr - 1:
+                                break
+                            for i in range(n):
+                                x[i] = xn[i]
+                        counts[3] += n_mr
                         have_k1 = False
                     else:
                         counts[0] += 1
