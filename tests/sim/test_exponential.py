@@ -176,10 +176,9 @@ def test_exponential_rk4_observed_order() -> None:
 
 def test_jump_between_grid_points_is_hit_exactly_by_the_fast_engine() -> None:
     """A 60 kg pickup at 1.2345 s, between the 10 ms grid points 1.23 and 1.24: the engine
-    splits that step at the jump (one step more, both parts by the multirate step).
-    Against a run whose 0.5 ms grid holds the jump it deviates by its ordinary step error
-    (measured 5.6e-7 m), the same run with the jump at the next grid point 5.5 ms late by
-    4e-5 m."""
+    splits that step at the jump (one step more, both parts by multirate steps). Against a
+    run whose 0.5 ms grid holds the jump it deviates by its ordinary step error (measured
+    4.2e-7 m), the same run with the jump at the next grid point 5.5 ms late by 3.7e-5 m."""
     over = ["duration=2.0", "integrator.log_interval=0.01"]
     split = run([*over, pickup(1.2345)], DEFAULT)
     on_grid = run([*over, pickup(1.2345)], ExponentialRK4(dt=0.0005))
