@@ -127,7 +127,7 @@ class PackedSchedule:
         compiled loop (the monitors take p at every log point)."""
         ts = np.ascontiguousarray(times, dtype=float)
         out = np.empty((ts.shape[0], self.p0.shape[0]))
-        schedule_values(ts, *self.arrays, out)
+        schedule_values(ts, self.arrays, out)
         return out
 
     def rate(self, t: float, side: float | None = None) -> np.ndarray:
@@ -221,18 +221,10 @@ def schedule_value(
 
 
 @njit(cache=True, error_model="numpy")
-def schedule_values(
-    ts: np.ndarray,
-    p0: np.ndarray,
-    kind: np.ndarray,
-    par: np.ndarray,
-    power: np.ndarray,
-    ptr: np.ndarray,
-    idx: np.ndarray,
-    val: np.ndarray,
-    out: np.ndarray,
-) -> None:
-    """p(t) at every t of ``ts`` (side = t: right-continuous) into the rows of ``out``."""
+def schedule_values(ts: np.ndarray, arrays: tuple[np.ndarray, ...], out: np.ndarray) -> None:
+    """p(t) at every t of ``ts`` (side = t: right-continuous) into the rows of ``out``;
+    ``arrays``: :attr:`Schedule.arrays`."""
+    p0, kind, par, power, ptr, idx, val = arrays
     for i in range(ts.shape[0]):
         schedule_value(ts[i], ts[i], p0, kind, par, power, ptr, idx, val, out[i])
 
