@@ -11,8 +11,10 @@ and thruster chains in motion). Each part runs in a compiled loop of N calls on 
 arrays the loop uses; the time is CPU time of the thread, the best of 5 repeats, in us per
 call. The parts overlap (an indented row is part of the row above it), and the sum of the
 parts is below the total: the rest is the wiring (copies into the signals workspace, the
-views of the state). Every part borrows its arrays as the loop does (auvtrack.sim.borrow: no
-reference-count updates).
+views of the state). Each call is at a new instant, so the total includes the functions of
+time, which the integrators' second stage at an instant reuses (loop.py, ``_wiring``).
+Every part borrows its arrays as the loop does (auvtrack.sim.borrow: no reference-count
+updates).
 """
 
 from __future__ import annotations
@@ -111,7 +113,7 @@ def _reference(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> fl
 def _speed_gradient(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
     x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
     kp, kv, gamma, adapt, sigma = ctx[12]
-    eta_r, vc_b = ctx[13]
+    eta_r, vc_b = ctx[13][0], ctx[13][1]
     tau = ctx[16][loop.SIG_TAU_CMD : loop.SIG_TAU_CMD + 6]
     nc = ctx[0][loop.F_N_CTRL]
     u, u_dot = x[loop.U_OFFSET : loop.U_OFFSET + nc], out[loop.U_OFFSET : loop.U_OFFSET + nc]

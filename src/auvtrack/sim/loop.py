@@ -28,7 +28,9 @@ index  content
 10     limits (float): [cos of the pitch limit]
 11     reference segment table (breaks, coef, sinp) (guidance.reference)
 12     speed-gradient gains (K_p, K_v, Gamma (17, 6, 6), adapt (17,), sigma (17,))
-13     controller workspaces: reference derivatives (4, 6), known current v_c (6,)
+13     controller workspaces: reference derivatives (4, 6), known current v_c (6,), and
+       the (t, side) at which ctx[6], ctx[8], ctx[9] and the reference were last
+       evaluated (2,) (nan: not yet)
 14     actuators (B (6, n), B^+ (n, 6), f_max (n,), positions (n, 3), directions (n, 3),
        K1 (n,), K2 (n,), n_max (n,))
 15     PID gains (K_p, K_i, K_d (6, 6), z_max (6,), K_i^+ (6, 6), [T_t])
@@ -57,8 +59,10 @@ of a call). The kernels (the control law, the plant, the thruster chains) call o
 functions that are inlined, and use ``error_model="numpy"`` (a callee that may raise
 ZeroDivisionError keeps a status branch after it, which has the same cost as a call);
 :func:`_wiring` takes every array out of ``ctx`` at its top and evaluates the functions of
-time (schedules, current, reference) first. benchmarks/bench_rhs.py prints the cost per call
-and of its parts.
+time (schedules, current, reference) first, and keeps them from the previous call when that
+was at the same (t, side) (two of every four calls in the RK4-type steps; about 0.26 us a
+call saved, bench_rhs.py's two rows; tests/sim/test_wiring.py). benchmarks/bench_rhs.py
+prints the cost per call and of its parts.
 
 State: x = [eta (6), v (6)] (Euler) or [p (3), q (4), v (6)] (quaternion); with the speed
 gradient law (and computed torque) x = [eta (6), v (6), U_1..U_17 (17 x 36, row-major)];
@@ -235,7 +239,7 @@ def make_context(
         np.array([cos_pitch_limit]),
         ref,
         gains,
-        (np.zeros((4, 6)), np.zeros(6)),
+        (np.zeros((4, 6)), np.zeros(6), np.full(2, np.nan)),
         act,
         tuple(np.ascontiguousarray(a, dtype=float) for a in pid_gains),
         np.zeros(n_signals(n_thr)),
@@ -354,7 +358,7 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
     ws_p, tau_t, tau_c, vc_n = ctx[6], ctx[7], ctx[8], ctx[9]
     br, coef, sinp = ctx[11]
     kp, kv, gamma, adapt, sigma = ctx[12]
-    eta_r, vc_b = ctx[13]
+    eta_r, vc_b, t_key = ctx[13]
     b, b_pinv, f_max, pos, dirs, k1, k2, n_max = ctx[14]
     pg = ctx[15]
     sig = ctx[16]
@@ -365,13 +369,19 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
     # the functions of time first (inlined, no call), so that their tables are dead before
     # the first call: the thrust schedule (the open-loop tau_cmd; zero in closed loop, where
     # the controller overwrites it), cable wrench, current, vehicle parameters p(t),
-    # reference (a dummy table open loop)
+    # reference (a dummy table open loop). All but the first depend on (t, side) alone and
+    # nothing below writes them, so they are kept when the call before was at the same
+    # (t, side): RK4-type stages come in pairs (two at t + h/2; the last stage and the
+    # step's end at t + h), so half of these evaluations are saved
     tau_cmd = sig[SIG_TAU_CMD : SIG_TAU_CMD + 6]
     schedule_value(t, side, ts[0], ts[1], ts[2], ts[3], ts[4], ts[5], ts[6], tau_cmd)
-    schedule_value(t, side, cs[0], cs[1], cs[2], cs[3], cs[4], cs[5], cs[6], tau_c)
-    current_at(t, cgrid, cvals, vc_n)
-    schedule_value(t, side, vs[0], vs[1], vs[2], vs[3], vs[4], vs[5], vs[6], ws_p)
-    reference_eval(t, br, coef, sinp, eta_r)
+    if not (t == t_key[0] and side == t_key[1]):
+        schedule_value(t, side, cs[0], cs[1], cs[2], cs[3], cs[4], cs[5], cs[6], tau_c)
+        current_at(t, cgrid, cvals, vc_n)
+        schedule_value(t, side, vs[0], vs[1], vs[2], vs[3], vs[4], vs[5], vs[6], ws_p)
+        reference_eval(t, br, coef, sinp, eta_r)
+        t_key[0] = t
+        t_key[1] = side
     if ctrl != OPEN_LOOP:
         if known_current:
             _body_current(x, vc_n, mat[sg.WS_J, 0:3, 0:3], vc_b)
