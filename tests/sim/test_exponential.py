@@ -271,12 +271,25 @@ def test_default_engine_of_a_scenario_without_integrator_keys(tmp_path: Path) ->
         (['integrator.preset="fast"', "integrator.dt=0.005"], "give dt or preset, not both"),
         (['integrator.preset="fast"', 'integrator.kind="rk4"'], "preset is a step of kind"),
         (["integrator.saturation_margin=1.5"], "integrator.saturation_margin"),
+        (["integrator.fallback_step=0"], "integrator.fallback_step"),
+        (['integrator.fallback_step="nan"'], "integrator.fallback_step"),
     ],
 )
 def test_bad_integrator_keys_name_the_key(overrides: list[str], words: str) -> None:
     with pytest.raises(ConfigError) as err:
         load_scenario("paper-case-study", overrides)
     assert words in str(err.value)
+
+
+@pytest.mark.parametrize("step", [0.0, -0.005, math.inf, math.nan])
+def test_a_bad_fallback_step_is_refused_by_the_engine(step: float) -> None:
+    """The same check for an ExponentialRK4 made in Python, not through a scenario."""
+    spec, _ = load_scenario("paper-case-study", ["duration=0.1"])
+    parts = build(spec)
+    kw = dict(parts["kwargs"], integrator=ExponentialRK4(dt=0.01, fallback_step=step))
+    with pytest.raises(ConfigError) as err:
+        engine.simulate(parts["vehicle"], parts["mission"], parts["controller"], **kw)
+    assert err.value.key == "fallback_step" and "finite number > 0" in str(err.value)
 
 
 def test_plain_rk4_with_full_thrusters_at_a_large_step_is_refused(tmp_path: Path) -> None:

@@ -130,7 +130,7 @@ class IntegratorSpec(Frozen):
     dt: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
     substeps: int | None = Field(default=None, ge=2, multiple_of=2)
     saturation_margin: float = Field(default=0.9, gt=0.0, le=1.0)
-    fallback_step: float = Field(default=0.005, gt=0.0, allow_inf_nan=False)
+    fallback_step: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
     method: Literal["DOP853", "RK45", "Radau", "LSODA", "BDF"] = "DOP853"
     rtol: float = Field(default=1e-10, gt=0.0)
     atol: float = Field(default=1e-10, gt=0.0)
@@ -272,7 +272,13 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
     from auvtrack.guidance.mission import load_mission
     from auvtrack.sim.actuation import ActuatorSetup
     from auvtrack.sim.engine import InitialState
-    from auvtrack.sim.integrators import RK4, ExponentialRK4, MultirateRK4, ScipyReference
+    from auvtrack.sim.integrators import (
+        FALLBACK_STEP,
+        RK4,
+        ExponentialRK4,
+        MultirateRK4,
+        ScipyReference,
+    )
 
     vehicle = load_vehicle(spec.vehicle)
     if spec.variations:
@@ -342,7 +348,7 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
             dt=i.step,
             substeps=i.substeps or 0,
             saturation_margin=i.saturation_margin,
-            fallback_step=i.fallback_step,
+            fallback_step=FALLBACK_STEP if i.fallback_step is None else i.fallback_step,
         )
     elif i.kind == "rk4":
         integrator = RK4(dt=i.step)

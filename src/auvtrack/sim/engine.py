@@ -425,6 +425,13 @@ def simulate(
     integration_s = 0.0
     if isinstance(integ, MultirateRK4 | ExponentialRK4) and chain is None:
         integ = RK4(dt=integ.dt)  # no thruster chains: nothing stiff, classical RK4
+    # before describe() and chain_substeps, which divide by it
+    if isinstance(integ, ExponentialRK4) and not (
+        integ.fallback_step > 0.0 and math.isfinite(integ.fallback_step)
+    ):
+        raise ConfigError(
+            "must be a finite number > 0", key="fallback_step", value=integ.fallback_step
+        )
     solver: dict[str, Any] = {"name": integ.name, "description": integ.describe()}
     if isinstance(integ, RK4 | MultirateRK4 | ExponentialRK4):
         dt = integ.dt
@@ -443,10 +450,6 @@ def simulate(
             if not 0.0 < integ.saturation_margin <= 1.0:
                 raise ConfigError(
                     "must be in (0, 1]", key="saturation_margin", value=integ.saturation_margin
-                )
-            if not (integ.fallback_step > 0.0 and math.isfinite(integ.fallback_step)):
-                raise ConfigError(
-                    "must be a finite number > 0", key="fallback_step", value=integ.fallback_step
                 )
             etd = exponential_arrays(
                 ctx, dt, integ.saturation_margin, integ.fallback_split

@@ -530,7 +530,7 @@ def phi_functions(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
 
 
 def exponential_arrays(
-    ctx: Any, h: float, saturation_margin: float, fallback_split: int = 1
+    ctx: Any, h: float, saturation_margin: float, fallback_split: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The arrays of the exponential step of size h (:class:`ExponentialRK4`) for the
     chains of ``ctx`` (empty without full thrusters).
