@@ -257,8 +257,7 @@ def _finite_index(x: np.ndarray) -> int:
     Checked after every step, so first in one pass without an early exit that the
     compiler turns into SIMD (x - x is 0 for a finite x, nan for inf and nan; an or of
     booleans needs no reassociation of floating-point sums, which numba does not do
-    without fastmath): 0.18 against 0.59 us for 736 states (2026-12-17). The search for
-    the index runs only when something is not finite."""
+    without fastmath). The search for the index runs only when something is not finite."""
     bad = False
     for i in range(x.shape[0]):
         bad |= x[i] - x[i] != 0.0
