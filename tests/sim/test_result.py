@@ -15,9 +15,10 @@ import xarray as xr
 
 from auvtrack.dynamics.kinematics import rotation_from_quaternion
 from auvtrack.dynamics.vehicle import Vehicle, load_vehicle
+from auvtrack.sim import result as result_module
 from auvtrack.sim.engine import simulate
 from auvtrack.sim.integrators import RK4
-from auvtrack.sim.result import SimulationResult, load_result
+from auvtrack.sim.result import Channel, SimulationResult, load_result
 
 DURATION = 3.0
 LOG_INTERVAL = 0.1
@@ -135,18 +136,86 @@ def test_save_and_load_give_back_identical_result(result: SimulationResult, tmp_
         assert list(ds["twist"].values) == COMPONENTS["twist"]
 
 
+def _structure(path: Path) -> dict[str, Any]:
+    """Everything netCDF4 says about a file: format, global attributes, dimensions, and per
+    variable its type, dimensions, attributes (NaN written as a string), storage and
+    filters."""
+    import netCDF4
+
+    def attr(v: Any) -> Any:
+        return "nan" if isinstance(v, float | np.floating) and math.isnan(v) else v
+
+    with netCDF4.Dataset(path) as nc:
+        return {
+            "format": nc.data_model,
+            "attrs": {a: attr(nc.getncattr(a)) for a in nc.ncattrs()},
+            "dims": {n: (len(d), d.isunlimited()) for n, d in nc.dimensions.items()},
+            "vars": {
+                n: (
+                    str(v.dtype),
+                    v.dimensions,
+                    {a: attr(v.getncattr(a)) for a in v.ncattrs()},
+                    v.chunking(),
+                    v.filters(),
+                )
+                for n, v in nc.variables.items()
+            },
+        }
+
+
+@pytest.mark.parametrize("coarse_u", [False, True])
+def test_saved_file_is_what_xarray_writes(
+    result: SimulationResult, tmp_path: Path, coarse_u: bool
+) -> None:
+    """save() writes with netCDF4 directly; the file must be the one xarray's writer makes
+    of to_xarray(): same structure, and xarray reads back identical datasets (a channel with
+    its own time axis and a custom dimension included)."""
+    res = result
+    if coarse_u:
+        channels = dict(result.channels)
+        channels["U"] = Channel(
+            data=np.arange(2 * 3 * 2, dtype=float).reshape(2, 3, 2),
+            units="SI",
+            dims=("group", "row"),
+            description="on its own time axis",
+            time=np.array([0.0, 1.5]),
+        )
+        res = SimulationResult(
+            time=result.time,
+            channels=channels,
+            status="diverged",
+            message="a message",
+            scenario={"a": [1, 2]},
+            seed=11,
+            solver=result.solver,
+            coords={"group": ["C1", "C2", "C3"], "row": ["0", "1"]},
+        )
+    ours = res.save(tmp_path / "ours.nc")
+    theirs = tmp_path / "xarray.nc"
+    res.to_xarray().to_netcdf(theirs, engine="netcdf4")
+    assert _structure(ours) == _structure(theirs)
+    with (
+        xr.open_dataset(ours, engine="netcdf4") as a,
+        xr.open_dataset(theirs, engine="netcdf4") as b,
+    ):
+        xr.testing.assert_identical(a.load(), b.load())
+        assert {n: v.dtype for n, v in a.variables.items()} == {
+            n: v.dtype for n, v in b.variables.items()
+        }
+
+
 def test_failed_write_leaves_no_file_with_the_final_name(
     result: SimulationResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     created: list[Path] = []
 
-    def broken_to_netcdf(self: xr.Dataset, path: Any, *args: Any, **kwargs: Any) -> None:
+    def broken_write(result: SimulationResult, path: Path) -> None:
         p = Path(path)
         p.write_bytes(b"CDF\x01 half a file")
         created.append(p)
         raise OSError("disk full (simulated)")
 
-    monkeypatch.setattr(xr.Dataset, "to_netcdf", broken_to_netcdf)
+    monkeypatch.setattr(result_module, "_write_netcdf", broken_write)
     target = tmp_path / "result.nc"
     with pytest.raises(OSError, match=r"disk full \(simulated\)"):
         result.save(target)
@@ -163,11 +232,11 @@ def test_failed_overwrite_keeps_the_previous_file(
 ) -> None:
     target = result.save(tmp_path / "result.nc")
 
-    def broken_to_netcdf(self: xr.Dataset, path: Any, *args: Any, **kwargs: Any) -> None:
+    def broken_write(result: SimulationResult, path: Path) -> None:
         Path(path).write_bytes(b"garbage")
         raise OSError("interrupted (simulated)")
 
-    monkeypatch.setattr(xr.Dataset, "to_netcdf", broken_to_netcdf)
+    monkeypatch.setattr(result_module, "_write_netcdf", broken_write)
     with pytest.raises(OSError, match="interrupted"):
         diverged.save(target)
     monkeypatch.undo()
@@ -248,3 +317,30 @@ def test_quaternion_run_through_ninety_degrees_pitch_completes(rexrov: Vehicle) 
     assert x_fwd[0] == pytest.approx(1.0, abs=1e-12)
     assert min(x_fwd) < -0.1
     assert np.all(np.isfinite(res["eta_n"]))
+
+
+def test_run_and_save_do_not_import_xarray(tmp_path: Path) -> None:
+    """The modules `auvtrack run` loads, and save(), leave xarray, pandas and dask out of
+    the process (about 1.4 s of its start; module docstring of auvtrack.sim.result)."""
+    import subprocess
+    import sys
+
+    code = f"""
+import sys
+import numpy as np
+import auvtrack.cli.main, auvtrack.cli.run, auvtrack.experiments.scenario, auvtrack.sim.engine
+from auvtrack.sim.result import Channel, SimulationResult
+r = SimulationResult(
+    time=np.arange(3.0), channels={{"q": Channel(np.ones((3, 3)), "m", ("xyz",))}},
+    status="completed", message="", scenario={{}}, seed=0, solver={{}},
+)
+r.save({str(tmp_path / "r.nc")!r})
+print(sorted(m for m in sys.modules if m.split(".")[0] in ("xarray", "pandas", "dask")))
+"""
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    assert out.strip() == "[]"
+    with xr.open_dataset(tmp_path / "r.nc", engine="netcdf4") as ds:
+        np.testing.assert_array_equal(ds["q"].values, np.ones((3, 3)))
+        assert list(ds["xyz"].values) == ["x", "y", "z"]

@@ -19,10 +19,14 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
+
+if TYPE_CHECKING:
+    # imported where a saved run is read: a process that only simulates and saves (auvtrack
+    # run --no-report) does not pay for xarray, pandas and dask.array (auvtrack.sim.result)
+    import xarray as xr
 
 from auvtrack.errors import ConfigError
 from auvtrack.experiments import metrics
@@ -182,6 +186,8 @@ def load_run(run_dir: str | Path) -> SavedRun:
         )
     ds: xr.Dataset | None = None
     if chosen is not None:
+        import xarray as xr
+
         try:
             with xr.open_dataset(chosen, engine="netcdf4") as opened:
                 ds = opened.load()

@@ -2,8 +2,13 @@
 statistics; converts to ``xarray.Dataset`` and saves to / loads from netCDF.
 
 A result file is written to a temporary name and renamed when complete, so a file with the
-final name is always whole. Its ``status`` attribute says whether the run completed; a
-failed or diverged run is saved with that status and the reason in ``message``.
+final name is always whole. It is written with netCDF4 directly, in the layout xarray's own
+writer gives the dataset of :meth:`SimulationResult.to_xarray` (float variables with a NaN
+``_FillValue``, labels as variable-length strings; tests/sim/test_result.py compares the
+two files): importing xarray, pandas and dask.array would cost a process that only runs
+and saves about 1.4 s, five times the netCDF4 import. Its ``status`` attribute says
+whether the run completed; a failed or diverged run is saved with that status and the
+reason in ``message``.
 """
 
 from __future__ import annotations
@@ -12,10 +17,12 @@ import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 #: Component labels of the standard dimensions.
 DIMS: dict[str, list[str]] = {
@@ -94,14 +101,15 @@ class SimulationResult:
         own = self.channels[name].time
         return self.time if own is None else own
 
-    def to_xarray(self) -> xr.Dataset:
-        """A self-describing dataset: one variable per channel, units and descriptions as
-        attributes, component labels as coordinates, provenance in the global attributes."""
-        coords: dict[str, Any] = {"time": ("time", self.time, {"units": "s"})}
+    def _layout(
+        self,
+    ) -> tuple[dict[str, tuple[Any, ...]], dict[str, tuple[Any, ...]], dict[str, Any]]:
+        """(coords, data_vars, attrs) of the dataset, as :class:`xarray.Dataset` takes them."""
+        coords: dict[str, tuple[Any, ...]] = {"time": ("time", self.time, {"units": "s"})}
         for name, labels in {**DIMS, **self.coords}.items():
             if any(name in ch.dims for ch in self.channels.values()):
                 coords[name] = (name, labels)
-        data_vars = {}
+        data_vars: dict[str, tuple[Any, ...]] = {}
         for name, ch in self.channels.items():
             tdim = "time" if ch.time is None else f"time_{name}"
             if ch.time is not None:
@@ -123,6 +131,14 @@ class SimulationResult:
             "integrator": str(self.solver.get("description", "")),
             "auvtrack_version": __version__,
         }
+        return coords, data_vars, attrs
+
+    def to_xarray(self) -> xr.Dataset:
+        """A self-describing dataset: one variable per channel, units and descriptions as
+        attributes, component labels as coordinates, provenance in the global attributes."""
+        import xarray as xr
+
+        coords, data_vars, attrs = self._layout()
         return xr.Dataset(data_vars=data_vars, coords=coords, attrs=attrs)
 
     def save(self, path: str | Path) -> Path:
@@ -131,12 +147,46 @@ class SimulationResult:
         target.parent.mkdir(parents=True, exist_ok=True)
         tmp = target.with_name(f".{target.name}.partial")
         try:
-            self.to_xarray().to_netcdf(tmp, engine="netcdf4")
+            _write_netcdf(self, tmp)
             os.replace(tmp, target)
         finally:
             if tmp.exists():
                 tmp.unlink()
         return target
+
+
+def _write_netcdf(result: SimulationResult, path: Path) -> None:
+    """``result.to_xarray().to_netcdf(path, engine="netcdf4")`` without importing xarray:
+    the same dimensions, variables, attributes and encoding (module docstring). Channels
+    that are not float or integer arrays go through xarray's writer."""
+    coords, data_vars, attrs = result._layout()
+    if any(np.asarray(v[1]).dtype.kind not in "fiu" for v in data_vars.values()):
+        result.to_xarray().to_netcdf(path, engine="netcdf4")
+        return
+    import netCDF4
+
+    with netCDF4.Dataset(path, "w", format="NETCDF4") as nc:
+        nc.setncatts(attrs)
+        for dim, values, *_ in coords.values():
+            nc.createDimension(dim, len(values))
+        for name, (dims, data, var_attrs) in data_vars.items():
+            _variable(nc, name, dims, np.asarray(data), var_attrs)
+        for name, (dim, values, *rest) in coords.items():
+            if isinstance(values, np.ndarray):
+                _variable(nc, name, (dim,), values, rest[0] if rest else {})
+            else:
+                var = nc.createVariable(name, str, (dim,))
+                var[:] = np.array([str(v) for v in values], dtype=object)
+
+
+def _variable(
+    nc: Any, name: str, dims: tuple[str, ...], data: np.ndarray, attrs: dict[str, Any]
+) -> None:
+    """One numeric variable as xarray encodes it: floats with _FillValue NaN."""
+    fill = np.nan if data.dtype.kind == "f" else None
+    var = nc.createVariable(name, data.dtype, dims, fill_value=fill)
+    var.setncatts(attrs)
+    var[...] = data
 
 
 def _jsonable(obj: Any) -> Any:
@@ -180,6 +230,8 @@ def from_xarray(ds: xr.Dataset) -> SimulationResult:
 
 def load_result(path: str | Path) -> SimulationResult:
     """Load a result saved by :meth:`SimulationResult.save`."""
+    import xarray as xr
+
     with xr.open_dataset(path, engine="netcdf4") as ds:
         ds.load()
         return from_xarray(ds)
