@@ -163,15 +163,40 @@ def test_exponential_rk4_observed_order() -> None:
     general (Hochbruck and Ostermann 2010) and 4 on smooth problems; the zero crossings of
     n_ideal = sign(f) sqrt(|f|/K1) cost order at large steps (measured 2.4, 2.9, 3.8 as
     the step halves). With the engine's recomputed steps split at dt / 2 the orders come
-    out 1.4, 2.6, 3.3: which steps are recomputed changes with dt (more at 20 ms, where
-    the stage values overshoot), so that family does not converge smoothly, though each
-    member is more accurate (test_fast_engine_through_voltage_saturation)."""
+    out 1.4, 2.6, 3.3: which steps are recomputed changes with dt (more at 20 ms, which is
+    near the step's stability limit: docs/numerics.md), so that family does not converge
+    smoothly, though each member is more accurate
+    (test_fast_engine_through_voltage_saturation)."""
     steps = (0.02, 0.01, 0.005, 0.0025, 0.00125)
     results = [run(["duration=1.0"], ExponentialRK4(dt=dt, fallback_step=dt)) for dt in steps]
     assert all(r.ok for r in results)
     orders = self_orders(results)
     assert np.all((orders > 2.2) & (orders < 4.5)), orders
     assert orders[-1] > 3.3, orders
+
+
+def test_fast_preset_is_inside_the_step_stability_limit() -> None:
+    """docs/numerics.md, "The step's stability limit": the first 252 s of the case study
+    (the 240-252 s leg is where 20 ms is past the limit). Against the accurate preset
+    (2.5 ms): the fast preset (12.5 ms) is inside issue 7's targets and recomputes few
+    steps; 20 ms recomputes about 10x as many (each one a parasitic mode reset by the
+    voltage margin) and its shaft rates carry a sawtooth error of about 1 rad/s on that
+    leg. Measured: fast 5.8e-7 m, 9.0e-7 rad, shaft rates 0.012 rad/s on the leg, 184
+    multirate steps; 20 ms 3.4e-6 m, 1.4e-5 rad, 1.2 rad/s, 2,085."""
+    over = ["duration=252.0"]
+    ref = run(over, ExponentialRK4(dt=integ.EXPONENTIAL_PRESETS["accurate"]))
+    fast = run(over, ExponentialRK4(dt=integ.EXPONENTIAL_PRESETS["fast"]))
+    past = run(over, ExponentialRK4(dt=0.02))
+    assert ref.ok and fast.ok and past.ok
+    pos, att = max_dev(fast, ref)
+    assert pos < 1e-4 and att < 1e-5
+    assert past.solver["multirate_substeps"] > 5 * fast.solver["multirate_substeps"]
+    leg = ref.time >= 240.0
+
+    def shaft_dev(r: Any) -> float:
+        return float(np.abs(r["n_thr"][leg] - ref["n_thr"][leg]).max())
+
+    assert shaft_dev(past) > 0.5 > 10 * shaft_dev(fast)
 
 
 def test_jump_between_grid_points_is_hit_exactly_by_the_fast_engine() -> None:

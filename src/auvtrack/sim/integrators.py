@@ -171,8 +171,10 @@ CHAIN_STEP = 2.5e-4
 FALLBACK_STEP = 0.005
 
 #: Steps of :class:`ExponentialRK4` by name (``integrator.preset`` of a scenario): the
-#: accuracy each gives on the case study is in docs/numerics.md.
-EXPONENTIAL_PRESETS = {"accurate": 0.0025, "default": 0.01, "fast": 0.02}
+#: accuracy each gives on the case study is in docs/numerics.md. ``fast`` is 12.5 ms, not
+#: 20 ms: at 20 ms the case study's closed loop is past the explicit part's stability
+#: limit (docs/numerics.md, "The step's stability limit").
+EXPONENTIAL_PRESETS = {"accurate": 0.0025, "default": 0.01, "fast": 0.0125}
 
 
 @dataclass(frozen=True)
