@@ -223,7 +223,7 @@ def schedule_value(
 @njit(cache=True, error_model="numpy")
 def schedule_values(ts: np.ndarray, arrays: tuple[np.ndarray, ...], out: np.ndarray) -> None:
     """p(t) at every t of ``ts`` (side = t: right-continuous) into the rows of ``out``;
-    ``arrays``: :attr:`Schedule.arrays`."""
+    ``arrays``: :attr:`PackedSchedule.arrays`."""
     p0, kind, par, power, ptr, idx, val = arrays
     for i in range(ts.shape[0]):
         schedule_value(ts[i], ts[i], p0, kind, par, power, ptr, idx, val, out[i])

@@ -172,9 +172,10 @@ def _write_netcdf(result: SimulationResult, path: Path) -> None:
         for name, (dims, data, var_attrs) in data_vars.items():
             _variable(nc, name, dims, np.asarray(data), var_attrs)
         for name, (dim, values, *rest) in coords.items():
-            if isinstance(values, np.ndarray):
-                _variable(nc, name, (dim,), values, rest[0] if rest else {})
-            else:
+            arr = np.asarray(values)
+            if arr.dtype.kind in "fiu":  # instants
+                _variable(nc, name, (dim,), arr, rest[0] if rest else {})
+            else:  # labels, a list or an array of str
                 var = nc.createVariable(name, str, (dim,))
                 var[:] = np.array([str(v) for v in values], dtype=object)
 
