@@ -32,8 +32,10 @@ Sections (``--skip`` any of them):
 - ``sweep``: the engine over growing windows of the mission: cost per simulated
   second must stay flat (linear growth).
 - ``memory``: peak memory of a whole-mission run (542.8 s) at the default 0.1 s log
-  interval and at 100 Hz, each in a fresh child process (its resident set sampled every
-  20 ms during the simulate call, and before it).
+  interval and at 100 Hz, channels kept in memory and streamed to disk (as ``auvtrack
+  run`` does), each in a fresh child process (its resident set sampled every 20 ms during
+  the simulate call, and before it); then the peak resident set of whole ``auvtrack run
+  --no-report`` processes.
 - ``process``: the whole ``auvtrack run --no-report`` command with a warm numba cache, and
   with an empty one (first compile), as child processes.
 """
@@ -337,31 +339,38 @@ def sweep(durations: list[float]) -> None:
 
 
 MEMORY_CHILD = """
-import json, sys, threading, time
+import json, sys, tempfile, threading, time
+from pathlib import Path
 from auvtrack.experiments.scenario import build, load_scenario
 from auvtrack.sim.engine import simulate
 
-def rss_mb():
+def status_mb():
+    out = {}
     with open("/proc/self/status") as f:
         for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
+            key = line.split(":")[0]
+            if key in ("VmRSS", "RssAnon", "RssFile"):
+                out[key] = int(line.split()[1]) / 1024.0
+    return out
 
-log = float(sys.argv[1])
+log, where = float(sys.argv[1]), sys.argv[2]
 spec, _ = load_scenario("paper-case-study", [f"integrator.log_interval={log}"])
 p = build(spec)
 kw = dict(p["kwargs"])
+tmp = tempfile.mkdtemp()
 simulate(p["vehicle"], p["mission"], p["controller"], **{**kw, "duration": 0.2})
-base = rss_mb()
-peak = [base]
+base = status_mb()
+peak = dict(base)
 done = threading.Event()
 
 def sample():
     while not done.is_set():
-        peak[0] = max(peak[0], rss_mb())
+        for k, v in status_mb().items():
+            peak[k] = max(peak[k], v)
         time.sleep(0.02)
 
+if where == "stream":
+    kw["stream"] = Path(tmp) / "run.nc"
 th = threading.Thread(target=sample)
 th.start()
 t0 = time.perf_counter()
@@ -369,35 +378,72 @@ r = simulate(p["vehicle"], p["mission"], p["controller"], **kw)
 wall = time.perf_counter() - t0
 done.set()
 th.join()
-peak[0] = max(peak[0], rss_mb())
+for k, v in status_mb().items():
+    peak[k] = max(peak[k], v)
 print(json.dumps({"status": r.status, "points": int(r.time.size), "wall": wall,
-    "integration": r.solver["wall_time_s"], "base": base, "peak": peak[0]}))
+    "integration": r.solver["wall_time_s"], "base": base, "peak": peak}))
 """
+
+#: Runs the command given after it and prints its peak resident set [KiB] (getrusage of
+#: the waited-for child: the largest resident set it had).
+PEAK_OF_CHILD = (
+    "import resource, subprocess, sys; p = subprocess.run(sys.argv[1:], capture_output=True); "
+    "print(p.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
+)
 
 
 def memory() -> None:
     print("\n### Memory, whole mission, full thrusters, the engine (exponential RK4, 10 ms)\n")
     print(
-        "| log interval | logged points | simulate call [s] | integration [s] | "
-        "RSS before the call [MB] | peak RSS during the call [MB] | added by the run [MB] |"
+        "| log interval | channels | logged points | simulate call [s] | RSS before the "
+        "call [MB] | peak RSS [MB] | added by the run [MB] | peak anonymous [MB] | "
+        "peak file-backed [MB] |"
     )
-    print("|---|---|---|---|---|---|---|")
-    for log in (0.1, 0.01):
+    print("|---|---|---|---|---|---|---|---|---|")
+    for log, where in ((0.1, "memory"), (0.01, "memory"), (0.01, "stream")):
         out = subprocess.run(
-            [sys.executable, "-c", MEMORY_CHILD, str(log)],
+            [sys.executable, "-c", MEMORY_CHILD, str(log), where],
             capture_output=True,
             text=True,
             check=True,
         )
         m = json.loads(out.stdout.strip().splitlines()[-1])
+        base, peak = m["base"], m["peak"]
+        label = "in memory" if where == "memory" else "streamed to disk"
         print(
-            f"| {log:g} s | {m['points']} | {m['wall']:.1f} | {m['integration']:.1f} | "
-            f"{m['base']:.0f} | {m['peak']:.0f} | {m['peak'] - m['base']:.0f} |",
+            f"| {log:g} s | {label} | {m['points']} | {m['wall']:.1f} | {base['VmRSS']:.0f} | "
+            f"{peak['VmRSS']:.0f} | {peak['VmRSS'] - base['VmRSS']:.0f} | "
+            f"{peak['RssAnon']:.0f} | {peak['RssFile']:.0f} |",
             flush=True,
         )
     print(
-        f"\n(resident set of a fresh process, sampled every 20 ms; target: under "
-        f"{TARGET_MEMORY_MB:g} MB peak for a 600 s run logged at 100 Hz)"
+        "\n(resident set of a fresh process, sampled every 20 ms during the call and once "
+        "before it, after a 0.2 s run that loaded the kernels; file-backed: mapped library "
+        "code, most of it numba's LLVM; `auvtrack run` streams)"
+    )
+    exe = Path(sys.executable).with_name("auvtrack")
+    print("\n| `auvtrack run --no-report` (warm cache) | peak RSS of the process [MB] | exit |")
+    print("|---|---|---|")
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, (label, sets) in enumerate(
+            [
+                ("1 s, log 0.1 s", ["--set", "duration=1.0"]),
+                (f"whole mission ({MISSION_S:g} s), log 0.1 s", []),
+                (f"whole mission ({MISSION_S:g} s), log 0.01 s (100 Hz)",
+                 ["--set", "integrator.log_interval=0.01"]),
+            ]
+        ):
+            cmd = [str(exe), "run", "--no-report", "-o", f"{tmp}/run{i}", *sets]
+            out = subprocess.run(
+                [sys.executable, "-c", PEAK_OF_CHILD, *cmd],
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            rc, kib = out.stdout.split()
+            print(f"| {label} | {int(kib) / 1024:.0f} | {rc} |", flush=True)
+    print(
+        f"\n(target: under {TARGET_MEMORY_MB:g} MB peak for a 600 s run logged at 100 Hz)"
     )
 
 

@@ -128,6 +128,8 @@ def test_a_diverging_run_exits_1_and_leaves_no_finished_result(tmp_path: Path) -
     assert res.exit_code == 1, res.output
     assert not (out / "result.nc").exists()
     assert (out / "result-diverged.nc").exists()
+    # the file the run streamed into was renamed: nothing unfinished is left beside it
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "diverged" and "non-finite" in manifest["message"]
     assert "FAILED" in (out / "report.html").read_text() or "failed" in (

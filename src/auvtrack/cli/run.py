@@ -18,6 +18,9 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from auvtrack import __version__
 from auvtrack.experiments.scenario import ScenarioSpec, load_scenario, run_scenario
 
+#: The result file while the run writes it (hidden, and named unfinished).
+STREAM_NAME = ".result.nc.running"
+
 
 def git_hash() -> str:
     try:
@@ -98,7 +101,9 @@ def execute(
                 sim=f"t = {t:7.1f} / {t_end:.1f} s ({t / max(wall, 1e-9):.0f}x real time)",
             )
 
-        result = run_scenario(spec, progress=progress)
+        # the channels go to disk as the run advances: memory does not grow with the
+        # mission's length or log rate; write_run gives the file its final name
+        result = run_scenario(spec, progress=progress, stream=out / STREAM_NAME)
         bar.update(task, completed=1.0)
     extra = {
         "scenario_file": file,

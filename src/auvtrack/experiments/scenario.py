@@ -401,8 +401,10 @@ def _record(spec: ScenarioSpec, controller: Any, mission: Any) -> dict[str, Any]
     return rec
 
 
-def run_scenario(spec: ScenarioSpec, progress: Any = None) -> Any:
-    """Simulate a scenario; ``progress(t, t_end)`` is called as the run advances."""
+def run_scenario(spec: ScenarioSpec, progress: Any = None, stream: Path | None = None) -> Any:
+    """Simulate a scenario; ``progress(t, t_end)`` is called as the run advances; with
+    ``stream`` the channels are written to that file as the run goes (``stream`` of
+    :func:`auvtrack.sim.engine.simulate`)."""
     from auvtrack.sim.engine import simulate
 
     parts = build(spec)
@@ -411,5 +413,6 @@ def run_scenario(spec: ScenarioSpec, progress: Any = None) -> Any:
         parts["mission"],
         parts["controller"],
         progress=progress,
+        stream=stream,
         **parts["kwargs"],
     )

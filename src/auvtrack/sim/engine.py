@@ -11,6 +11,7 @@ import math
 import time as _time
 from contextlib import nullcontext
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -64,7 +65,7 @@ from auvtrack.sim.monitors import (
     pid_channels,
     speed_gradient_channels,
 )
-from auvtrack.sim.result import DIMS, Channel, SimulationResult
+from auvtrack.sim.result import DIMS, Channel, ResultWriter, SimulationResult
 
 Controller = SpeedGradient | PIDController
 
@@ -152,6 +153,7 @@ def simulate(
     t0: float = 0.0,
     progress: Any = None,
     progress_every: float = 10.0,
+    stream: str | Path | None = None,
 ) -> SimulationResult:
     """Simulate the vehicle (paper eqs. (1)-(2)) under a given thrust wrench.
 
@@ -198,6 +200,14 @@ def simulate(
         Provenance recorded in the result.
     progress : callable, optional
         ``progress(t, t_end)`` called after every ``progress_every`` simulated seconds (RK4).
+    stream : str or Path, optional
+        Write the channels to this netCDF file chunk by chunk as the run advances, instead
+        of keeping them in memory: the run's memory then does not grow with its length or
+        log rate. The returned result holds the instants, status and solver statistics and
+        reads a channel from the file when it is asked for; the file is unfinished (no
+        ``status`` attribute) until the run returns, and is deleted if it raises. Give it
+        a name that says so and its final one with :meth:`SimulationResult.save`, which
+        moves it.
 
     Returns
     -------
@@ -421,179 +431,193 @@ def simulate(
         monitor_s[0] += _time.perf_counter() - w0
         return t_log, channels
 
-    wall0 = _time.perf_counter()
-    integration_s = 0.0
-    if isinstance(integ, MultirateRK4 | ExponentialRK4) and chain is None:
-        integ = RK4(dt=integ.dt)  # no thruster chains: nothing stiff, classical RK4
-    # before describe() and chain_substeps, which divide by it
-    if isinstance(integ, ExponentialRK4) and not (
-        integ.fallback_step > 0.0 and math.isfinite(integ.fallback_step)
-    ):
-        raise ConfigError(
-            "must be a finite number > 0", key="fallback_step", value=integ.fallback_step
-        )
-    solver: dict[str, Any] = {"name": integ.name, "description": integ.describe()}
-    if isinstance(integ, RK4 | MultirateRK4 | ExponentialRK4):
-        dt = integ.dt
-        if not (dt > 0.0 and math.isfinite(dt)):
-            raise ConfigError("RK4 step must be a finite number > 0", key="dt", value=dt)
-        chain_sub = 0
-        if isinstance(integ, MultirateRK4):
-            chain_sub = integ.substeps
-        elif isinstance(integ, ExponentialRK4):
-            chain_sub = integ.chain_substeps
-        if not isinstance(integ, RK4) and (chain_sub < 2 or chain_sub % 2):
-            raise ConfigError("must be an even number >= 2", key="substeps", value=chain_sub)
-        hist = np.zeros((3, 3, max(1, 0 if chain is None else chain.n)))
-        etd = no_exponential()
-        if isinstance(integ, ExponentialRK4):
-            if not 0.0 < integ.saturation_margin <= 1.0:
-                raise ConfigError(
-                    "must be in (0, 1]", key="saturation_margin", value=integ.saturation_margin
-                )
-            etd = exponential_arrays(
-                ctx, dt, integ.saturation_margin, integ.fallback_split
-            )
-        counts = np.zeros(4, dtype=np.int64)
-        # the last step is shortened when the duration is not a whole number of steps
-        n_steps = max(1, math.ceil(duration / dt - 1e-9))
-        log_every = round(log_interval / dt)
-        if log_every < 1 or abs(log_every * dt - log_interval) > 1e-9:
+    # streamed: the channels go to the file chunk by chunk (ResultWriter)
+    writer = None if stream is None else ResultWriter(Path(stream), coords)
+    joined: _Joined | ResultWriter
+    try:
+        wall0 = _time.perf_counter()
+        integration_s = 0.0
+        if isinstance(integ, MultirateRK4 | ExponentialRK4) and chain is None:
+            integ = RK4(dt=integ.dt)  # no thruster chains: nothing stiff, classical RK4
+        # before describe() and chain_substeps, which divide by it
+        if isinstance(integ, ExponentialRK4) and not (
+            integ.fallback_step > 0.0 and math.isfinite(integ.fallback_step)
+        ):
             raise ConfigError(
-                f"log_interval must be a whole multiple of the RK4 step {dt:g} s",
-                key="log_interval",
-                value=log_interval,
+                "must be a finite number > 0", key="fallback_step", value=integ.fallback_step
             )
-        # chunks of whole log intervals, so a progress callback can follow the run and the
-        # monitors are computed chunk by chunk (the full state is not kept for the whole
-        # run); the result is the same bit for bit as one call
-        # x0, every log_every-th grid point and the last one
-        joined = _Joined(1 + n_steps // log_every + (1 if n_steps % log_every else 0))
-        every = max(log_every, (round(progress_every / dt) // log_every) * log_every)
-        chunk = max(log_every, min(every, MONITOR_CHUNK * log_every, n_steps + log_every))
-        next_progress = every
-        t_buf = np.empty(chunk // log_every + 2)
-        x_buf = np.empty((chunk // log_every + 2, x0.shape[0]))
-        status, n_log, t_stop, bad, substeps = OK, 0, t0, -1, 0
-        x_start = x0
-        for begin in range(0, n_steps, chunk):
-            end = min(n_steps, begin + chunk)
-            w0 = _time.perf_counter()
-            status, n_new, t_stop, bad, sub = rk4_run(
-                x_start,
-                t0,
-                dt,
-                begin,
-                end,
-                n_steps,
-                t_end,
-                breaks,
-                log_every,
-                ctx,
-                t_buf,
-                x_buf,
-                chain_sub,
-                hist,
-                etd,
-                counts,
-                rk4_workspace(x0.shape[0], 0 if chain is None else chain.n),
-            )
-            integration_s += _time.perf_counter() - w0
-            substeps += sub
-            if n_new:
-                joined.add(*monitors(t_buf[:n_new], x_buf[:n_new], n_log, status))
-                x_start = x_buf[n_new - 1].copy()
-            n_log += n_new
-            if status != OK:
-                break
-            if progress is not None and (end >= next_progress or end == n_steps):
-                progress(t_stop, t_end)
-                while next_progress <= end:
-                    next_progress += every
-        solver.update(step=dt, steps=int(substeps), nfev=4 * int(substeps))
-        if isinstance(integ, MultirateRK4):
-            solver.update(chain_substeps=chain_sub, nfev=7 * int(substeps))
-        if isinstance(integ, ExponentialRK4):
-            n_exp, n_sat, n_short, n_mr = (int(c) for c in counts)
+        solver: dict[str, Any] = {"name": integ.name, "description": integ.describe()}
+        if isinstance(integ, RK4 | MultirateRK4 | ExponentialRK4):
+            dt = integ.dt
+            if not (dt > 0.0 and math.isfinite(dt)):
+                raise ConfigError("RK4 step must be a finite number > 0", key="dt", value=dt)
+            chain_sub = 0
+            if isinstance(integ, MultirateRK4):
+                chain_sub = integ.substeps
+            elif isinstance(integ, ExponentialRK4):
+                chain_sub = integ.chain_substeps
+            if not isinstance(integ, RK4) and (chain_sub < 2 or chain_sub % 2):
+                raise ConfigError("must be an even number >= 2", key="substeps", value=chain_sub)
+            hist = np.zeros((3, 3, max(1, 0 if chain is None else chain.n)))
+            etd = no_exponential()
+            if isinstance(integ, ExponentialRK4):
+                if not 0.0 < integ.saturation_margin <= 1.0:
+                    raise ConfigError(
+                        "must be in (0, 1]", key="saturation_margin", value=integ.saturation_margin
+                    )
+                etd = exponential_arrays(
+                    ctx, dt, integ.saturation_margin, integ.fallback_split
+                )
+            counts = np.zeros(4, dtype=np.int64)
+            # the last step is shortened when the duration is not a whole number of steps
+            n_steps = max(1, math.ceil(duration / dt - 1e-9))
+            log_every = round(log_interval / dt)
+            if log_every < 1 or abs(log_every * dt - log_interval) > 1e-9:
+                raise ConfigError(
+                    f"log_interval must be a whole multiple of the RK4 step {dt:g} s",
+                    key="log_interval",
+                    value=log_interval,
+                )
+            # chunks of whole log intervals, so a progress callback can follow the run and the
+            # monitors are computed chunk by chunk (the full state is not kept for the whole
+            # run); the result is the same bit for bit as one call
+            # x0, every log_every-th grid point and the last one
+            n_points = 1 + n_steps // log_every + (1 if n_steps % log_every else 0)
+            joined = _Joined(n_points) if writer is None else writer.sized(n_points)
+            every = max(log_every, (round(progress_every / dt) // log_every) * log_every)
+            chunk = max(log_every, min(every, MONITOR_CHUNK * log_every, n_steps + log_every))
+            next_progress = every
+            t_buf = np.empty(chunk // log_every + 2)
+            x_buf = np.empty((chunk // log_every + 2, x0.shape[0]))
+            status, n_log, t_stop, bad, substeps = OK, 0, t0, -1, 0
+            x_start = x0
+            for begin in range(0, n_steps, chunk):
+                end = min(n_steps, begin + chunk)
+                w0 = _time.perf_counter()
+                status, n_new, t_stop, bad, sub = rk4_run(
+                    x_start,
+                    t0,
+                    dt,
+                    begin,
+                    end,
+                    n_steps,
+                    t_end,
+                    breaks,
+                    log_every,
+                    ctx,
+                    t_buf,
+                    x_buf,
+                    chain_sub,
+                    hist,
+                    etd,
+                    counts,
+                    rk4_workspace(x0.shape[0], 0 if chain is None else chain.n),
+                )
+                integration_s += _time.perf_counter() - w0
+                substeps += sub
+                if n_new:
+                    joined.add(*monitors(t_buf[:n_new], x_buf[:n_new], n_log, status))
+                    x_start = x_buf[n_new - 1].copy()
+                n_log += n_new
+                if status != OK:
+                    break
+                if progress is not None and (end >= next_progress or end == n_steps):
+                    progress(t_stop, t_end)
+                    while next_progress <= end:
+                        next_progress += every
+            solver.update(step=dt, steps=int(substeps), nfev=4 * int(substeps))
+            if isinstance(integ, MultirateRK4):
+                solver.update(chain_substeps=chain_sub, nfev=7 * int(substeps))
+            if isinstance(integ, ExponentialRK4):
+                n_exp, n_sat, n_short, n_mr = (int(c) for c in counts)
+                solver.update(
+                    chain_substeps=chain_sub,
+                    fallback_split=integ.fallback_split,
+                    exponential_steps=n_exp,
+                    multirate_steps_saturation=n_sat,
+                    multirate_steps_shortened=n_short,
+                    multirate_substeps=n_mr,
+                    nfev=4 * n_exp + 7 * n_mr,
+                )
+        elif isinstance(integ, ScipyReference):
+            n_log = math.floor(duration / log_interval + 1e-9) + 1
+            t_eval = t0 + log_interval * np.arange(n_log)
+            if t_eval[-1] < t_end - 1e-12:
+                t_eval = np.append(t_eval, t_end)
+            out = solve_ivp_run(x0, t0, t_end, breaks, t_eval, ctx, integ)
+            status, t_stop, bad = out.status, out.t_stop, out.bad_index
+            integration_s = _time.perf_counter() - wall0
+            keep = np.all(np.isfinite(out.x), axis=1)
+            t_log, x_log = out.t[keep], out.x[keep]
             solver.update(
-                chain_substeps=chain_sub,
-                fallback_split=integ.fallback_split,
-                exponential_steps=n_exp,
-                multirate_steps_saturation=n_sat,
-                multirate_steps_shortened=n_short,
-                multirate_substeps=n_mr,
-                nfev=4 * n_exp + 7 * n_mr,
+                rtol=integ.rtol,
+                atol=integ.atol,
+                method=integ.method,
+                nfev=out.nfev,
+                njev=out.njev,
+                nlu=out.nlu,
             )
-    elif isinstance(integ, ScipyReference):
-        n_log = math.floor(duration / log_interval + 1e-9) + 1
-        t_eval = t0 + log_interval * np.arange(n_log)
-        if t_eval[-1] < t_end - 1e-12:
-            t_eval = np.append(t_eval, t_end)
-        out = solve_ivp_run(x0, t0, t_end, breaks, t_eval, ctx, integ)
-        status, t_stop, bad = out.status, out.t_stop, out.bad_index
-        integration_s = _time.perf_counter() - wall0
-        keep = np.all(np.isfinite(out.x), axis=1)
-        t_log, x_log = out.t[keep], out.x[keep]
-        solver.update(
-            rtol=integ.rtol,
-            atol=integ.atol,
-            method=integ.method,
-            nfev=out.nfev,
-            njev=out.njev,
-            nlu=out.nlu,
-        )
-        if status == OK and attitude == "euler":
-            bad_pitch = np.flatnonzero(np.abs(np.cos(x_log[:, 4])) < cos_limit)
-            if bad_pitch.size:
-                status, t_stop = SINGULAR_ATTITUDE, float(t_log[bad_pitch[0]])
-                t_log, x_log = t_log[: bad_pitch[0] + 1], x_log[: bad_pitch[0] + 1]
-        joined = _Joined(t_log.shape[0])
-        for a in range(0, t_log.shape[0], MONITOR_CHUNK):
-            b = min(t_log.shape[0], a + MONITOR_CHUNK)
-            joined.add(*monitors(t_log[a:b], x_log[a:b], a, status))
-    else:  # pragma: no cover - typed
-        raise ConfigError("unknown integrator", key="integrator", value=integ)
-    solver["wall_time_s"] = integration_s
-    solver["monitors_s"] = monitor_s[0]
-    solver["breakpoints"] = int(breaks.shape[0])
-    key: str = integ.name if controller is None or integ.name != "rk4" else "rk4+closed_loop"
-    if integ.name in ("multirate_rk4", "exponential_rk4"):
-        key = f"{integ.name}+full"
-    solver["verified_accuracy"] = VERIFIED_ACCURACY[key]
+            if status == OK and attitude == "euler":
+                bad_pitch = np.flatnonzero(np.abs(np.cos(x_log[:, 4])) < cos_limit)
+                if bad_pitch.size:
+                    status, t_stop = SINGULAR_ATTITUDE, float(t_log[bad_pitch[0]])
+                    t_log, x_log = t_log[: bad_pitch[0] + 1], x_log[: bad_pitch[0] + 1]
+            joined = _Joined(t_log.shape[0]) if writer is None else writer.sized(t_log.shape[0])
+            for a in range(0, t_log.shape[0], MONITOR_CHUNK):
+                b = min(t_log.shape[0], a + MONITOR_CHUNK)
+                joined.add(*monitors(t_log[a:b], x_log[a:b], a, status))
+        else:  # pragma: no cover - typed
+            raise ConfigError("unknown integrator", key="integrator", value=integ)
+        solver["wall_time_s"] = integration_s
+        solver["monitors_s"] = monitor_s[0]
+        solver["breakpoints"] = int(breaks.shape[0])
+        key: str = integ.name if controller is None or integ.name != "rk4" else "rk4+closed_loop"
+        if integ.name in ("multirate_rk4", "exponential_rk4"):
+            key = f"{integ.name}+full"
+        solver["verified_accuracy"] = VERIFIED_ACCURACY[key]
 
-    state_names = _state_names(attitude)
-    if isinstance(controller, PIDController):
-        state_names += [f"z.{c}" for c in DIMS["pose"]]
-    elif controller is not None:
-        state_names += [f"U{g + 1}[{i},{j}]" for g in range(17) for i in range(6) for j in range(6)]
-    if chain is not None:
-        state_names += [f"chain{i}.{j}" for i in range(chain.n) for j in range(N_CHAIN)]
-    message = _status_message(status, t_stop, bad, state_names, pitch_margin)
-    channels, t_log = joined.result()
-    return SimulationResult(
-        time=t_log,
-        channels=channels,
-        status=STATUS[status],
-        message=message,
-        scenario=scenario
-        or {
-            "vehicle": vehicle.name,
-            "vehicle_file": vehicle.source_file,
-            "variations": [v.model_dump(mode="json") for v in vehicle.variations],
-            "thrust": thrust_w.model_dump(mode="json"),
-            "cable": cable_w.model_dump(mode="json"),
-            "current": cur.model_dump(mode="json"),
-            "initial_state": {"eta": list(init.eta), "nu": list(init.nu)},
-            "duration": duration,
-            "attitude": attitude,
-            "mission": None if mission is None else getattr(mission, "name", "reference"),
-            "controller": None if controller is None else controller.describe(),
-            "actuators": "ideal" if actuators is None else actuators.describe(),
-        },
-        seed=seed,
-        solver=solver,
-        coords=coords,
-    )
+        state_names = _state_names(attitude)
+        if isinstance(controller, PIDController):
+            state_names += [f"z.{c}" for c in DIMS["pose"]]
+        elif controller is not None:
+            state_names += [
+                f"U{g + 1}[{i},{j}]" for g in range(17) for i in range(6) for j in range(6)
+            ]
+        if chain is not None:
+            state_names += [f"chain{i}.{j}" for i in range(chain.n) for j in range(N_CHAIN)]
+        message = _status_message(status, t_stop, bad, state_names, pitch_margin)
+        channels, t_log = joined.result()
+        result = SimulationResult(
+            time=t_log,
+            channels=channels,
+            status=STATUS[status],
+            message=message,
+            scenario=scenario
+            or {
+                "vehicle": vehicle.name,
+                "vehicle_file": vehicle.source_file,
+                "variations": [v.model_dump(mode="json") for v in vehicle.variations],
+                "thrust": thrust_w.model_dump(mode="json"),
+                "cable": cable_w.model_dump(mode="json"),
+                "current": cur.model_dump(mode="json"),
+                "initial_state": {"eta": list(init.eta), "nu": list(init.nu)},
+                "duration": duration,
+                "attitude": attitude,
+                "mission": None if mission is None else getattr(mission, "name", "reference"),
+                "controller": None if controller is None else controller.describe(),
+                "actuators": "ideal" if actuators is None else actuators.describe(),
+            },
+            seed=seed,
+            solver=solver,
+            coords=coords,
+        )
+        if writer is not None:
+            writer.close(result._attrs())
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+    return result
 
 
 def _state_names(attitude: str) -> list[str]:

@@ -14,7 +14,10 @@ reason in ``message``.
 from __future__ import annotations
 
 import json
+import math
 import os
+import shutil
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -67,7 +70,9 @@ class SimulationResult:
     ----------
     time : (n,) float
         Logged instants [s].
-    channels : dict[str, Channel]
+    channels : mapping of str to Channel
+        In memory, or read from the result file on access when the run streamed its
+        channels to disk (:attr:`file`).
     status : str
         ``completed``, ``diverged`` or ``failed``.
     message : str
@@ -81,7 +86,7 @@ class SimulationResult:
     """
 
     time: np.ndarray
-    channels: dict[str, Channel]
+    channels: Mapping[str, Channel]
     status: str
     message: str
     scenario: dict[str, Any]
@@ -106,11 +111,12 @@ class SimulationResult:
     ) -> tuple[dict[str, tuple[Any, ...]], dict[str, tuple[Any, ...]], dict[str, Any]]:
         """(coords, data_vars, attrs) of the dataset, as :class:`xarray.Dataset` takes them."""
         coords: dict[str, tuple[Any, ...]] = {"time": ("time", self.time, {"units": "s"})}
+        channels = {name: self.channels[name] for name in self.channels}
         for name, labels in {**DIMS, **self.coords}.items():
-            if any(name in ch.dims for ch in self.channels.values()):
+            if any(name in ch.dims for ch in channels.values()):
                 coords[name] = (name, labels)
         data_vars: dict[str, tuple[Any, ...]] = {}
-        for name, ch in self.channels.items():
+        for name, ch in channels.items():
             tdim = "time" if ch.time is None else f"time_{name}"
             if ch.time is not None:
                 coords[tdim] = (tdim, ch.time, {"units": "s"})
@@ -119,9 +125,13 @@ class SimulationResult:
                 ch.data,
                 {"units": ch.units, "description": ch.description},
             )
+        return coords, data_vars, self._attrs()
+
+    def _attrs(self) -> dict[str, Any]:
+        """The global attributes of the dataset: status, provenance, solver."""
         from auvtrack import __version__
 
-        attrs = {
+        return {
             "title": "auvtrack simulation result",
             "status": self.status,
             "message": self.message,
@@ -131,7 +141,12 @@ class SimulationResult:
             "integrator": str(self.solver.get("description", "")),
             "auvtrack_version": __version__,
         }
-        return coords, data_vars, attrs
+
+    @property
+    def file(self) -> Path | None:
+        """The file the channels are read from when the run streamed them to disk (see
+        ``stream`` of :func:`auvtrack.sim.engine.simulate`); None when they are in memory."""
+        return self.channels.path if isinstance(self.channels, FileChannels) else None
 
     def to_xarray(self) -> xr.Dataset:
         """A self-describing dataset: one variable per channel, units and descriptions as
@@ -142,9 +157,14 @@ class SimulationResult:
         return xr.Dataset(data_vars=data_vars, coords=coords, attrs=attrs)
 
     def save(self, path: str | Path) -> Path:
-        """Write the result to a netCDF file, atomically (temporary name, then rename)."""
+        """Write the result to a netCDF file, atomically (temporary name, then rename).
+
+        A streamed result's file is moved there when it is the run's own unfinished file
+        (its channels are then read from ``path``), copied otherwise."""
         target = Path(path)
         target.parent.mkdir(parents=True, exist_ok=True)
+        if isinstance(self.channels, FileChannels):
+            return self.channels.move_or_copy(target)
         tmp = target.with_name(f".{target.name}.partial")
         try:
             _write_netcdf(self, tmp)
@@ -181,13 +201,250 @@ def _write_netcdf(result: SimulationResult, path: Path) -> None:
 
 
 def _variable(
-    nc: Any, name: str, dims: tuple[str, ...], data: np.ndarray, attrs: dict[str, Any]
-) -> None:
+    nc: Any,
+    name: str,
+    dims: tuple[str, ...],
+    data: np.ndarray,
+    attrs: dict[str, Any],
+    chunksizes: tuple[int, ...] | None = None,
+) -> Any:
     """One numeric variable as xarray encodes it: floats with _FillValue NaN."""
     fill = np.nan if data.dtype.kind == "f" else None
-    var = nc.createVariable(name, data.dtype, dims, fill_value=fill)
+    var = nc.createVariable(name, data.dtype, dims, fill_value=fill, chunksizes=chunksizes)
     var.setncatts(attrs)
-    var[...] = data
+    if data.size:
+        var[...] = data
+    return var
+
+
+def _labels(nc: Any, name: str, labels: list[str]) -> None:
+    """A dimension of component labels and its coordinate variable of strings."""
+    nc.createDimension(name, len(labels))
+    var = nc.createVariable(name, str, (name,))
+    var[:] = np.array([str(v) for v in labels], dtype=object)
+
+
+class FileChannels(Mapping[str, Channel]):
+    """The channels of a result file, each read from it when it is asked for (nothing is
+    kept in memory): what :func:`auvtrack.sim.engine.simulate` returns when it streamed
+    the run to disk."""
+
+    def __init__(self, path: Path, names: list[str], *, owned: bool) -> None:
+        self.path = path
+        self.names = list(names)
+        #: the file is the run's own unfinished one: save() moves it rather than copying
+        self.owned = owned
+
+    def __getitem__(self, name: str) -> Channel:
+        if name not in self.names:
+            raise KeyError(name)
+        import netCDF4
+
+        with netCDF4.Dataset(self.path) as nc:
+            var = nc.variables[name]
+            var.set_auto_mask(False)
+            tdim = var.dimensions[0]
+            own = None if tdim == "time" else np.asarray(nc.variables[tdim][:], dtype=float)
+            return Channel(
+                data=np.asarray(var[...]),
+                units=str(var.getncattr("units")),
+                dims=tuple(var.dimensions[1:]),
+                description=str(var.getncattr("description")),
+                time=own,
+            )
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def move_or_copy(self, target: Path) -> Path:
+        """Give the file its final name: moved when it is the run's own unfinished file
+        (the channels are then read from ``target``), copied atomically otherwise."""
+        if target.resolve() == self.path.resolve():
+            return target
+        if self.owned:
+            try:
+                os.replace(self.path, target)
+            except OSError:  # another file system: copy, then drop the unfinished file
+                _copy_atomically(self.path, target)
+                self.path.unlink()
+            self.path, self.owned = target, False
+        else:
+            _copy_atomically(self.path, target)
+        return target
+
+
+def _copy_atomically(source: Path, target: Path) -> None:
+    tmp = target.with_name(f".{target.name}.partial")
+    try:
+        shutil.copyfile(source, tmp)
+        os.replace(tmp, target)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+class ResultWriter:
+    """Writes the channels of a run to a netCDF file as the run advances, so that a run's
+    memory does not grow with its length or its log rate.
+
+    The file has the layout of :meth:`SimulationResult.save` (xarray's), except that each
+    time dimension is unlimited and stored in chunks (xarray reads it back as the same
+    dataset; tests/sim/test_result.py). Rows are gathered in one chunk's buffer per time
+    dimension and written a whole chunk at a time, with no HDF5 chunk cache (its default,
+    64 MiB a variable, held a 100 Hz case-study run in memory again: 113 MB). Until
+    :meth:`close` writes the status and the solver statistics the file has no ``status``
+    attribute, and it should carry a name that says it is unfinished: the caller gives it
+    its final name with :meth:`SimulationResult.save`. :meth:`abort` deletes it.
+
+    Parameters
+    ----------
+    path : Path
+        File to write (created or overwritten).
+    coords : dict of str to list of str
+        Labels of the custom dimensions (as ``SimulationResult.coords``).
+    capacity : int, optional
+        Log points the run will have at most: no chunk is longer.
+    """
+
+    #: Bytes of one storage chunk (a chunk of a time dimension's widest variable), and
+    #: the longest chunk [rows].
+    CHUNK_BYTES = 1 << 19
+    MAX_ROWS = 1024
+
+    def __init__(
+        self, path: Path, coords: dict[str, list[str]], capacity: int | None = None
+    ) -> None:
+        self.path = Path(path)
+        self.coords = dict(coords)
+        self.capacity = capacity
+        self.nc: Any = None
+        self.order: list[str] = []
+        self.tdim: dict[str, str] = {}  # time dimension of each variable
+        self.written: dict[str, int] = {}  # rows on disk along each time dimension
+        self.buffers: dict[str, dict[str, np.ndarray]] = {}  # per time dimension, per var
+        self.filled: dict[str, int] = {}  # rows in the buffers of each time dimension
+        self.times: list[np.ndarray] = []
+
+    def _open(self, t_log: np.ndarray, channels: dict[str, Channel]) -> None:
+        import netCDF4
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        # whole chunks are written: no chunk cache. A variable takes the library's cache
+        # settings when it is created (set_var_chunk_cache afterwards does not shrink it,
+        # netCDF-C 4.10), so they are set for this file's creation and restored.
+        cache = netCDF4.get_chunk_cache()
+        netCDF4.set_chunk_cache(0, 1, cache[2])
+        try:
+            self.nc = netCDF4.Dataset(self.path, "w", format="NETCDF4")
+            self._define(t_log, channels)
+        finally:
+            netCDF4.set_chunk_cache(*cache)
+
+    def _define(self, t_log: np.ndarray, channels: dict[str, Channel]) -> None:
+        nc = self.nc
+        labels = {**DIMS, **self.coords}
+        for dim in dict.fromkeys(d for ch in channels.values() for d in ch.dims):
+            if dim not in labels:
+                raise ValueError(f"dimension {dim!r} has no labels (coords)")
+            _labels(nc, dim, labels[dim])
+        # each time dimension with its instants, then the channels in their order
+        groups: dict[str, list[Channel]] = {"time": [Channel(t_log, "s")]}
+        for name, ch in channels.items():
+            tdim = "time" if ch.time is None else f"time_{name}"
+            groups.setdefault(tdim, [Channel(np.asarray(ch.time), "s")]).append(ch)
+            self.tdim[name] = tdim
+            self.order.append(name)
+        rows: dict[str, int] = {}
+        for tdim, members in groups.items():
+            widest = max(ch.data.dtype.itemsize * math.prod(ch.data.shape[1:]) for ch in members)
+            rows[tdim] = max(1, min(self.MAX_ROWS, self.CHUNK_BYTES // widest))
+            if self.capacity is not None:
+                rows[tdim] = max(1, min(rows[tdim], self.capacity))
+            nc.createDimension(tdim, None)
+            self.written[tdim], self.filled[tdim] = 0, 0
+            self.buffers[tdim] = {}
+        for name, ch in [*((t, m[0]) for t, m in groups.items()), *channels.items()]:
+            attrs: dict[str, Any] = {"units": ch.units}
+            tdim = name if name in groups else self.tdim[name]
+            dims: tuple[str, ...] = (tdim,)
+            if name not in groups:
+                attrs["description"] = ch.description
+                dims = (tdim, *ch.dims)
+            shape = ch.data.shape[1:]
+            empty = np.empty((0, *shape), dtype=ch.data.dtype)
+            _variable(nc, name, dims, empty, attrs, (rows[tdim], *shape))
+            self.buffers[tdim][name] = np.empty((rows[tdim], *shape), dtype=ch.data.dtype)
+
+    def sized(self, capacity: int) -> ResultWriter:
+        """This writer, told the run's number of log points (before the first :meth:`add`)."""
+        self.capacity = capacity
+        return self
+
+    def add(self, t_log: np.ndarray, channels: dict[str, Channel]) -> None:
+        """Append the channels at the log instants ``t_log`` (each channel with its own
+        instants appends at those)."""
+        if self.nc is None:
+            self._open(t_log, channels)
+        if list(channels) != self.order:
+            raise RuntimeError(f"channels {list(channels)} differ from the first {self.order}")
+        self.times.append(np.array(t_log, dtype=float))
+        rows: dict[str, dict[str, np.ndarray]] = {"time": {"time": t_log}}
+        for name, ch in channels.items():
+            tdim = self.tdim[name]
+            if tdim != "time":
+                rows.setdefault(tdim, {})[tdim] = np.asarray(ch.time)
+            rows.setdefault(tdim, {})[name] = ch.data
+        for tdim, data in rows.items():
+            self._append(tdim, data)
+
+    def _append(self, tdim: str, data: dict[str, np.ndarray]) -> None:
+        """Rows of every variable on ``tdim`` into its buffers; whole chunks to disk."""
+        n = data[tdim].shape[0]
+        buffers = self.buffers[tdim]
+        size = next(iter(buffers.values())).shape[0]
+        done = 0
+        while done < n:
+            f = self.filled[tdim]
+            k = min(size - f, n - done)
+            for name, buf in buffers.items():
+                buf[f : f + k] = data[name][done : done + k]
+            self.filled[tdim] = f + k
+            done += k
+            if self.filled[tdim] == size:
+                self._flush(tdim)
+
+    def _flush(self, tdim: str) -> None:
+        f, w = self.filled[tdim], self.written[tdim]
+        if f:
+            for name, buf in self.buffers[tdim].items():
+                self.nc.variables[name][w : w + f] = buf[:f]
+        self.written[tdim], self.filled[tdim] = w + f, 0
+
+    def result(self) -> tuple[FileChannels, np.ndarray]:
+        """The channels (read from the file once it is closed) and the run's instants."""
+        t = np.concatenate(self.times) if self.times else np.empty(0)
+        return FileChannels(self.path, self.order, owned=True), t
+
+    def close(self, attrs: dict[str, Any]) -> None:
+        """Write what is buffered and the global attributes (status, provenance, solver),
+        and close the file."""
+        if self.nc is None:
+            raise RuntimeError("nothing was logged")
+        for tdim in self.buffers:
+            self._flush(tdim)
+        self.nc.setncatts(attrs)
+        self.nc.close()
+        self.nc = None
+
+    def abort(self) -> None:
+        """Close and delete the file (the run raised)."""
+        if self.nc is not None:
+            self.nc.close()
+            self.nc = None
+        self.path.unlink(missing_ok=True)
 
 
 def _jsonable(obj: Any) -> Any:
