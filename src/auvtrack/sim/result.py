@@ -310,9 +310,12 @@ class ResultWriter:
     """
 
     #: Bytes of one storage chunk (a chunk of a time dimension's widest variable), and
-    #: the longest chunk [rows].
-    CHUNK_BYTES = 1 << 19
-    MAX_ROWS = 1024
+    #: the longest chunk [rows]. Each write costs about 1 ms whatever its size (netCDF-C
+    #: extending the unlimited dimension): with 0.5 MiB and 1,024 rows the whole-mission
+    #: run took 0.35 s beyond its integration to stream, with these 0.18 s, as much as
+    #: keeping it in memory and saving it after (buffers: about 20 MB for the case study).
+    CHUNK_BYTES = 1 << 22
+    MAX_ROWS = 8192
 
     def __init__(
         self, path: Path, coords: dict[str, list[str]], capacity: int | None = None
