@@ -15,7 +15,7 @@ Sections (``--skip`` any of them):
   presets, the multirate RK4 engine, RK4 at a step stable with the thruster chains
   (1.25e-4 s), solve_ivp RK45 and Radau (scipy's default
   tolerances and rtol = 1e-6; Radau with the structural Jacobian, and with scipy's own
-  finite differences on the sparsity pattern), against DOP853 at rtol = atol = 1e-8
+  finite differences on the sparsity pattern) and BDF, against DOP853 at rtol = atol = 1e-8
   (:data:`REFERENCE` says why not tighter; the static variant against 1e-10).
   Printed: integration wall time, whole call (integration plus the monitors recomputed at
   every log point), real-time factor and ratio to the engine (both of the
@@ -242,6 +242,9 @@ def full(duration: float, budget: float) -> list[Row]:
         "Radau rtol=1e-6 atol=1e-9, scipy FD on jac_sparsity": ScipyReference(
             "Radau", 1e-6, 1e-9, jacobian="scipy"
         ),
+        # scipy's other implicit method: 90.6 s for these 60 s on 2026-12-18 (11,628
+        # Jacobians, 48,718 LU factorisations, against Radau's 130 and 1,400)
+        "BDF rtol=1e-3 atol=1e-6, structural Jacobian": ScipyReference("BDF", 1e-3, 1e-6),
     }
     rows = compare(
         f"Full thrusters (Theorem 2 setting), first {duration:g} s of the mission",
@@ -255,7 +258,7 @@ def full(duration: float, budget: float) -> list[Row]:
     scipy_ok = [
         r
         for r in rows
-        if r.name.startswith(("RK45", "Radau")) and r.result is not None and r.result.ok
+        if r.name.startswith(("RK45", "Radau", "BDF")) and r.result is not None and r.result.ok
     ]
     if scipy_ok:
         best = min(scipy_ok, key=lambda r: r.integration_s)
