@@ -433,6 +433,10 @@ def simulate(
 
     # streamed: the channels go to the file chunk by chunk (ResultWriter)
     writer = None if stream is None else ResultWriter(Path(stream), coords)
+
+    def own(n_points: int) -> dict[str, int]:
+        """Points of the channels with their own instants: U at every u_every-th."""
+        return {"U": (n_points - 1) // u_every + 1} if u_every > 1 else {}
     joined: _Joined | ResultWriter
     try:
         wall0 = _time.perf_counter()
@@ -483,7 +487,7 @@ def simulate(
             # run); the result is the same bit for bit as one call
             # x0, every log_every-th grid point and the last one
             n_points = 1 + n_steps // log_every + (1 if n_steps % log_every else 0)
-            joined = _Joined(n_points) if writer is None else writer.sized(n_points)
+            joined = _Joined(n_points) if writer is None else writer.sized(n_points, own(n_points))
             every = max(log_every, (round(progress_every / dt) // log_every) * log_every)
             chunk = max(log_every, min(every, MONITOR_CHUNK * log_every, n_steps + log_every))
             next_progress = every
@@ -562,7 +566,8 @@ def simulate(
                 if bad_pitch.size:
                     status, t_stop = SINGULAR_ATTITUDE, float(t_log[bad_pitch[0]])
                     t_log, x_log = t_log[: bad_pitch[0] + 1], x_log[: bad_pitch[0] + 1]
-            joined = _Joined(t_log.shape[0]) if writer is None else writer.sized(t_log.shape[0])
+            n_points = t_log.shape[0]
+            joined = _Joined(n_points) if writer is None else writer.sized(n_points, own(n_points))
             for a in range(0, t_log.shape[0], MONITOR_CHUNK):
                 b = min(t_log.shape[0], a + MONITOR_CHUNK)
                 joined.add(*monitors(t_log[a:b], x_log[a:b], a, status))

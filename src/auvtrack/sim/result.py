@@ -306,7 +306,11 @@ class ResultWriter:
     coords : dict of str to list of str
         Labels of the custom dimensions (as ``SimulationResult.coords``).
     capacity : int, optional
-        Log points the run will have at most: no chunk is longer.
+        Log points the run will have at most: no chunk is longer, and the chunks are
+        evened out so that the last is not mostly empty (storage is allocated a whole
+        chunk at a time).
+    own_capacity : dict of str to int, optional
+        The same for the channels with their own instants, by name.
     """
 
     #: Bytes of one storage chunk (a chunk of a time dimension's widest variable), and
@@ -318,11 +322,16 @@ class ResultWriter:
     MAX_ROWS = 8192
 
     def __init__(
-        self, path: Path, coords: dict[str, list[str]], capacity: int | None = None
+        self,
+        path: Path,
+        coords: dict[str, list[str]],
+        capacity: int | None = None,
+        own_capacity: dict[str, int] | None = None,
     ) -> None:
         self.path = Path(path)
         self.coords = dict(coords)
         self.capacity = capacity
+        self.own_capacity = dict(own_capacity or {})
         self.nc: Any = None
         self.order: list[str] = []
         self.tdim: dict[str, str] = {}  # time dimension of each variable
@@ -363,9 +372,12 @@ class ResultWriter:
         rows: dict[str, int] = {}
         for tdim, members in groups.items():
             widest = max(ch.data.dtype.itemsize * math.prod(ch.data.shape[1:]) for ch in members)
-            rows[tdim] = max(1, min(self.MAX_ROWS, self.CHUNK_BYTES // widest))
-            if self.capacity is not None:
-                rows[tdim] = max(1, min(rows[tdim], self.capacity))
+            most = max(1, min(self.MAX_ROWS, self.CHUNK_BYTES // widest))
+            cap = self.capacity if tdim == "time" else self.own_capacity.get(tdim[5:])
+            if cap is not None and cap > 0:
+                # the fewest chunks of at most `most` rows, evened out
+                most = -(-cap // -(-cap // most))
+            rows[tdim] = most
             nc.createDimension(tdim, None)
             self.written[tdim], self.filled[tdim] = 0, 0
             self.buffers[tdim] = {}
@@ -381,9 +393,11 @@ class ResultWriter:
             _variable(nc, name, dims, empty, attrs, (rows[tdim], *shape))
             self.buffers[tdim][name] = np.empty((rows[tdim], *shape), dtype=ch.data.dtype)
 
-    def sized(self, capacity: int) -> ResultWriter:
-        """This writer, told the run's number of log points (before the first :meth:`add`)."""
+    def sized(self, capacity: int, own_capacity: dict[str, int] | None = None) -> ResultWriter:
+        """This writer, told the run's number of log points and those of the channels with
+        their own instants (before the first :meth:`add`)."""
         self.capacity = capacity
+        self.own_capacity = dict(own_capacity or {})
         return self
 
     def add(self, t_log: np.ndarray, channels: dict[str, Channel]) -> None:
