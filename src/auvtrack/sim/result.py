@@ -292,7 +292,7 @@ class ResultWriter:
 
     The file has the layout of :meth:`SimulationResult.save` (xarray's), except that each
     time dimension is unlimited and stored in chunks (xarray reads it back as the same
-    dataset; tests/sim/test_result.py). Rows are gathered in one chunk's buffer per time
+    dataset; tests/sim/test_stream.py). Rows are gathered in one chunk's buffer per time
     dimension and written a whole chunk at a time, with no HDF5 chunk cache (its default,
     64 MiB a variable, held a 100 Hz case-study run in memory again: 113 MB). Until
     :meth:`close` writes the status and the solver statistics the file has no ``status``
@@ -314,10 +314,11 @@ class ResultWriter:
     """
 
     #: Bytes of one storage chunk (a chunk of a time dimension's widest variable), and
-    #: the longest chunk [rows]. Each write costs about 1 ms whatever its size (netCDF-C
-    #: extending the unlimited dimension): with 0.5 MiB and 1,024 rows the whole-mission
-    #: run took 0.35 s beyond its integration to stream, with these 0.18 s, as much as
-    #: keeping it in memory and saving it after (buffers: about 20 MB for the case study).
+    #: the longest chunk [rows]. In the case-study run each write cost about 1 ms whatever
+    #: its size (0.1 ms in a bare file of the same shapes; the cause was not found): with
+    #: 0.5 MiB and 1,024 rows the whole mission took 0.35 s beyond its integration to
+    #: stream, with these 0.18 s, as much as keeping it in memory and saving it after
+    #: (buffers: about 20 MB for the case study).
     CHUNK_BYTES = 1 << 22
     MAX_ROWS = 8192
 
