@@ -14,6 +14,7 @@ import pytest
 import xarray as xr
 
 from auvtrack.dynamics.vehicle import load_vehicle
+from auvtrack.errors import ConfigError
 from auvtrack.experiments.scenario import build, load_scenario
 from auvtrack.sim import result as result_module
 from auvtrack.sim.engine import simulate
@@ -161,3 +162,72 @@ def test_reference_backend_streams_the_same_channels(tmp_path: Path) -> None:
     np.testing.assert_array_equal(res.time, memory.time)
     for name, ch in memory.channels.items():
         np.testing.assert_array_equal(res[name], ch.data, err_msg=name)
+
+
+def open_loop(**kwargs: Any) -> SimulationResult:
+    return simulate(
+        load_vehicle("rexrov"), duration=0.5, thrust=(300.0, 0.0, 50.0, 0.0, 0.0, 20.0), **kwargs
+    )
+
+
+def test_an_existing_file_is_not_streamed_into_and_is_left_alone(tmp_path: Path) -> None:
+    """Another result may read from it, or it is not a result at all."""
+    target = tmp_path / "taken.nc"
+    target.write_bytes(b"someone else's file")
+    with pytest.raises(ConfigError, match=r"key 'stream'.*exists; the file a run streams"):
+        open_loop(stream=target)
+    assert target.read_bytes() == b"someone else's file"
+    # a run that fails on its own input before its first log point creates nothing
+    with pytest.raises(ConfigError, match="log_interval must be a whole multiple"):
+        open_loop(stream=tmp_path / "new.nc", log_interval=0.015)
+    assert [p.name for p in tmp_path.iterdir()] == ["taken.nc"]
+
+
+def test_a_write_that_fails_deletes_the_file_even_when_closing_fails(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A full disk: the write raises, and closing the file raises again (reproduced with
+    RLIMIT_FSIZE); the run's error is what the caller sees and nothing is left."""
+
+    class Failing:
+        def __init__(self, nc: Any) -> None:
+            self.nc = nc
+
+        def close(self) -> None:
+            self.nc.close()
+            raise RuntimeError("NetCDF: HDF error (simulated)")
+
+    def full_disk(self: Any, tdim: str) -> None:
+        self.nc = Failing(self.nc)
+        raise OSError("disk full (simulated)")
+
+    monkeypatch.setattr(result_module.ResultWriter, "_flush", full_disk)
+    with pytest.raises(OSError, match=r"disk full \(simulated\)"):
+        open_loop(stream=tmp_path / ".run.partial")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_saving_to_its_own_name_then_elsewhere_keeps_both(tmp_path: Path) -> None:
+    res = open_loop(stream=tmp_path / "a.nc")
+    assert res.save(tmp_path / "a.nc") == tmp_path / "a.nc"
+    res.save(tmp_path / "b.nc")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.nc", "b.nc"]
+    np.testing.assert_array_equal(load_result(tmp_path / "b.nc")["eta_n"], res["eta_n"])
+
+
+def test_membership_does_not_read_the_channel(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    res = open_loop(stream=tmp_path / "a.nc")
+    reads: list[str] = []
+    read = FileChannels.__getitem__
+
+    def counted(self: FileChannels, name: str) -> Any:
+        reads.append(name)
+        return read(self, name)
+
+    monkeypatch.setattr(FileChannels, "__getitem__", counted)
+    assert "eta_n" in res.channels and "no_such_channel" not in res.channels
+    assert reads == []
+    assert res.channels["eta_n"].units.startswith("m,m,m")
+    assert reads == ["eta_n"]

@@ -102,7 +102,9 @@ def execute(
             )
 
         # the channels go to disk as the run advances: memory does not grow with the
-        # mission's length or log rate; write_run gives the file its final name
+        # mission's length or log rate; write_run gives the file its final name (one left
+        # by a killed run into this directory is unfinished by its name: replaced)
+        (out / STREAM_NAME).unlink(missing_ok=True)
         result = run_scenario(spec, progress=progress, stream=out / STREAM_NAME)
         bar.update(task, completed=1.0)
     extra = {

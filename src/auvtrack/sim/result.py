@@ -24,6 +24,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from auvtrack.errors import ConfigError
+
 if TYPE_CHECKING:
     import xarray as xr
 
@@ -160,7 +162,8 @@ class SimulationResult:
         """Write the result to a netCDF file, atomically (temporary name, then rename).
 
         A streamed result's file is moved there when it is the run's own unfinished file
-        (its channels are then read from ``path``), copied otherwise."""
+        (its channels are then read from ``path``), copied otherwise; its status, solver
+        and scenario attributes are those the run wrote when it ended."""
         target = Path(path)
         target.parent.mkdir(parents=True, exist_ok=True)
         if isinstance(self.channels, FileChannels):
@@ -253,6 +256,9 @@ class FileChannels(Mapping[str, Channel]):
                 time=own,
             )
 
+    def __contains__(self, name: object) -> bool:
+        return name in self.names  # without reading the channel (Mapping's default does)
+
     def __iter__(self) -> Iterator[str]:
         return iter(self.names)
 
@@ -263,6 +269,7 @@ class FileChannels(Mapping[str, Channel]):
         """Give the file its final name: moved when it is the run's own unfinished file
         (the channels are then read from ``target``), copied atomically otherwise."""
         if target.resolve() == self.path.resolve():
+            self.owned = False  # it has its final name: a later save copies it
             return target
         if self.owned:
             try:
@@ -340,11 +347,21 @@ class ResultWriter:
         self.buffers: dict[str, dict[str, np.ndarray]] = {}  # per time dimension, per var
         self.filled: dict[str, int] = {}  # rows in the buffers of each time dimension
         self.times: list[np.ndarray] = []
+        self.created = False
+        if self.path.exists():
+            # another result may read from it, or it is not a result at all
+            raise ConfigError(
+                "exists; the file a run streams into must be new (save() gives it its "
+                "final name)",
+                key="stream",
+                value=str(self.path),
+            )
 
     def _open(self, t_log: np.ndarray, channels: dict[str, Channel]) -> None:
         import netCDF4
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.created = True  # from here on the file is this writer's to delete
         # whole chunks are written: no chunk cache. A variable takes the library's cache
         # settings when it is created (set_var_chunk_cache afterwards does not shrink it,
         # netCDF-C 4.10), so they are set for this file's creation and restored.
@@ -458,11 +475,17 @@ class ResultWriter:
         self.nc = None
 
     def abort(self) -> None:
-        """Close and delete the file (the run raised)."""
-        if self.nc is not None:
-            self.nc.close()
-            self.nc = None
-        self.path.unlink(missing_ok=True)
+        """Close and delete the file (the run raised), even when closing fails (a full
+        disk); a file this writer did not create is left alone."""
+        nc, self.nc = self.nc, None
+        try:
+            if nc is not None:
+                nc.close()
+        except Exception:  # the run's own exception is the one to report
+            pass
+        finally:
+            if self.created:
+                self.path.unlink(missing_ok=True)
 
 
 def _jsonable(obj: Any) -> Any:
