@@ -205,9 +205,9 @@ def simulate(
         of keeping them in memory: the run's memory then does not grow with its length or
         log rate. The returned result holds the instants, status and solver statistics and
         reads a channel from the file when it is asked for; the file is unfinished (no
-        ``status`` attribute) until the run returns, and is deleted if it raises. Give it
-        a name that says so and its final one with :meth:`SimulationResult.save`, which
-        moves it.
+        ``status`` attribute) until the run returns, and is deleted if it raises. It must
+        not exist yet (ConfigError otherwise). Give it a name that says it is unfinished
+        and its final one with :meth:`SimulationResult.save`, which moves it.
 
     Returns
     -------
