@@ -63,6 +63,11 @@ def write_run(result: Any, output: Path, command: str, extra: dict[str, Any] | N
     (output / "manifest.json").write_text(json.dumps(manifest, indent=2, default=str))
     name = "result.nc" if result.ok else f"result-{result.status}.nc"
     path: Path = result.save(output / name)
+    # the result of an earlier run into this directory goes: it is not this manifest's
+    # (a diverged run would otherwise leave a finished-looking result.nc beside its own)
+    for old in output.glob("result*.nc"):
+        if old.name != name and old.is_file():
+            old.unlink()
     return path
 
 
