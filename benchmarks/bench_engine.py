@@ -342,7 +342,7 @@ def sweep(durations: list[float]) -> None:
 
 
 MEMORY_CHILD = """
-import json, sys, tempfile, threading, time
+import json, shutil, sys, tempfile, threading, time
 from pathlib import Path
 from auvtrack.experiments.scenario import build, load_scenario
 from auvtrack.sim.engine import simulate
@@ -383,6 +383,7 @@ done.set()
 th.join()
 for k, v in status_mb().items():
     peak[k] = max(peak[k], v)
+shutil.rmtree(tmp)  # the streamed file (112 MB at 100 Hz)
 print(json.dumps({"status": r.status, "points": int(r.time.size), "wall": wall,
     "integration": r.solver["wall_time_s"], "base": base, "peak": peak}))
 """

@@ -199,8 +199,7 @@ def _write_netcdf(result: SimulationResult, path: Path) -> None:
             if arr.dtype.kind in "fiu":  # instants
                 _variable(nc, name, (dim,), arr, rest[0] if rest else {})
             else:  # labels, a list or an array of str
-                var = nc.createVariable(name, str, (dim,))
-                var[:] = np.array([str(v) for v in values], dtype=object)
+                _labels(nc, dim, values)
 
 
 def _variable(
@@ -210,20 +209,19 @@ def _variable(
     data: np.ndarray,
     attrs: dict[str, Any],
     chunksizes: tuple[int, ...] | None = None,
-) -> Any:
+) -> None:
     """One numeric variable as xarray encodes it: floats with _FillValue NaN."""
     fill = np.nan if data.dtype.kind == "f" else None
     var = nc.createVariable(name, data.dtype, dims, fill_value=fill, chunksizes=chunksizes)
     var.setncatts(attrs)
     if data.size:
         var[...] = data
-    return var
 
 
-def _labels(nc: Any, name: str, labels: list[str]) -> None:
-    """A dimension of component labels and its coordinate variable of strings."""
-    nc.createDimension(name, len(labels))
-    var = nc.createVariable(name, str, (name,))
+def _labels(nc: Any, dim: str, labels: Any) -> None:
+    """The coordinate variable of strings of a dimension of component labels (a list or
+    an array of str), as xarray writes it."""
+    var = nc.createVariable(dim, str, (dim,))
     var[:] = np.array([str(v) for v in labels], dtype=object)
 
 
@@ -305,6 +303,9 @@ class ResultWriter:
     :meth:`close` writes the status and the solver statistics the file has no ``status``
     attribute, and it should carry a name that says it is unfinished: the caller gives it
     its final name with :meth:`SimulationResult.save`. :meth:`abort` deletes it.
+    :meth:`sized` tells it the run's number of log points before the first :meth:`add`:
+    no chunk is longer, and the chunks are evened out so that the last is not mostly
+    empty (storage is allocated a whole chunk at a time).
 
     Parameters
     ----------
@@ -312,12 +313,6 @@ class ResultWriter:
         File to write (created or overwritten).
     coords : dict of str to list of str
         Labels of the custom dimensions (as ``SimulationResult.coords``).
-    capacity : int, optional
-        Log points the run will have at most: no chunk is longer, and the chunks are
-        evened out so that the last is not mostly empty (storage is allocated a whole
-        chunk at a time).
-    own_capacity : dict of str to int, optional
-        The same for the channels with their own instants, by name.
     """
 
     #: Bytes of one storage chunk (a chunk of a time dimension's widest variable), and
@@ -329,17 +324,11 @@ class ResultWriter:
     CHUNK_BYTES = 1 << 22
     MAX_ROWS = 8192
 
-    def __init__(
-        self,
-        path: Path,
-        coords: dict[str, list[str]],
-        capacity: int | None = None,
-        own_capacity: dict[str, int] | None = None,
-    ) -> None:
+    def __init__(self, path: Path, coords: dict[str, list[str]]) -> None:
         self.path = Path(path)
         self.coords = dict(coords)
-        self.capacity = capacity
-        self.own_capacity = dict(own_capacity or {})
+        self.capacity: int | None = None
+        self.own_capacity: dict[str, int] = {}
         self.nc: Any = None
         self.order: list[str] = []
         self.tdim: dict[str, str] = {}  # time dimension of each variable
@@ -379,6 +368,7 @@ class ResultWriter:
         for dim in dict.fromkeys(d for ch in channels.values() for d in ch.dims):
             if dim not in labels:
                 raise ValueError(f"dimension {dim!r} has no labels (coords)")
+            nc.createDimension(dim, len(labels[dim]))
             _labels(nc, dim, labels[dim])
         # each time dimension with its instants, then the channels in their order
         groups: dict[str, list[Channel]] = {"time": [Channel(t_log, "s")]}
