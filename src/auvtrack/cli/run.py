@@ -16,7 +16,9 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from auvtrack import __version__
+from auvtrack.errors import ConfigError
 from auvtrack.experiments.scenario import ScenarioSpec, load_scenario, run_scenario
+from auvtrack.io.config import NAME_RULE
 
 #: The result file while the run writes it (hidden, and named unfinished).
 STREAM_NAME = ".result.nc.running"
@@ -72,8 +74,19 @@ def write_run(result: Any, output: Path, command: str, extra: dict[str, Any] | N
 
 
 def default_output(spec: ScenarioSpec) -> Path:
+    """``runs/<name>-<time>``; refused (:class:`ConfigError` at key ``name``) unless it is
+    one directory directly inside ``runs/``. The name's own rule (``PathSafeName``) already
+    ensures that; this guards a spec built without validation."""
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    return Path("runs") / f"{spec.name}-{stamp}"
+    leaf = f"{spec.name}-{stamp}"
+    out = Path("runs") / leaf
+    if out.parent != Path("runs") or out.name != leaf or "\\" in leaf or ".." in leaf:
+        raise ConfigError(
+            f"the run directory {str(out)!r} would not be directly inside runs/; {NAME_RULE}",
+            key="name",
+            value=spec.name,
+        )
+    return out
 
 
 def execute(

@@ -70,7 +70,14 @@ from auvtrack.experiments.scenario import (
     parse_override,
     run_scenario,
 )
-from auvtrack.io.config import Frozen, read_toml, resolve_file, shipped_files, validate
+from auvtrack.io.config import (
+    Frozen,
+    PathSafeName,
+    read_toml,
+    resolve_file,
+    shipped_files,
+    validate,
+)
 
 __all__ = [
     "DISTRIBUTIONS",
@@ -325,7 +332,7 @@ def _flatten(data: Any, prefix: str = "") -> dict[str, Any]:
 class CampaignSpec(Frozen):
     """A whole campaign file (keys in docs/campaigns.md)."""
 
-    name: str = Field(min_length=1)
+    name: PathSafeName
     description: str = ""
     scenario: str = "paper-case-study"
     overrides: tuple[str, ...] = ()

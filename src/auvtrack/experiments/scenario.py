@@ -28,7 +28,14 @@ from auvtrack.control.speed_gradient import SpeedGradientGains
 from auvtrack.dynamics.environment import Current, Wrench
 from auvtrack.dynamics.variations import Variation
 from auvtrack.errors import ConfigError
-from auvtrack.io.config import Frozen, read_toml, resolve_file, shipped_files, validate
+from auvtrack.io.config import (
+    Frozen,
+    PathSafeName,
+    read_toml,
+    resolve_file,
+    shipped_files,
+    validate,
+)
 
 Vec6 = tuple[float, float, float, float, float, float]
 
@@ -169,7 +176,7 @@ class OutputSpec(Frozen):
 class ScenarioSpec(Frozen):
     """A whole scenario file."""
 
-    name: str = Field(min_length=1)
+    name: PathSafeName  # a file without one takes its stem (load_scenario)
     description: str = ""
     seed: int = 0
     vehicle: str = "rexrov"
@@ -240,9 +247,15 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
 def load_scenario(
     name_or_path: str | Path = "paper-case-study", overrides: list[str] | None = None
 ) -> tuple[ScenarioSpec, str]:
-    """Validated scenario (shipped name or path) with overrides applied, and its file."""
+    """Validated scenario (shipped name or path) with overrides applied, and its file.
+
+    A file without ``name`` takes its file's stem, validated as the name would be (it
+    becomes the run directory's name).
+    """
     path = resolve_file(name_or_path, "scenarios", "scenario")
-    data = apply_overrides(read_toml(path), overrides or [])
+    data = read_toml(path)
+    data.setdefault("name", path.stem)
+    data = apply_overrides(data, overrides or [])
     return validate(ScenarioSpec, data, file=path), str(path)
 
 

@@ -43,7 +43,14 @@ from auvtrack.dynamics.variations import SamplePickup, Sloshing
 from auvtrack.errors import ConfigError
 from auvtrack.guidance.primitives import hold, waypoint_spline
 from auvtrack.guidance.reference import Reference, concatenate
-from auvtrack.io.config import Frozen, read_toml, resolve_file, shipped_files, validate
+from auvtrack.io.config import (
+    Frozen,
+    PathSafeName,
+    read_toml,
+    resolve_file,
+    shipped_files,
+    validate,
+)
 
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 Vec3 = tuple[FiniteFloat, FiniteFloat, FiniteFloat]
@@ -282,7 +289,7 @@ class MissionSpec(Frozen):
     events : tuple of SampleEvent | SloshEvent | CurrentEvent | CableEvent
     """
 
-    name: str = Field(min_length=1)
+    name: PathSafeName
     description: str = ""
     vehicle: str | None = None
     limits: Limits = Field(default_factory=Limits)

@@ -3,7 +3,8 @@
 Every model used for configuration derives from :class:`Frozen`, which forbids unknown
 keys. :func:`validate` turns pydantic's errors into one :class:`~auvtrack.errors.ConfigError`
 that names the file, the dotted key, the value and what is allowed, and suggests the
-nearest valid key for a misspelt one.
+nearest valid key for a misspelt one. :data:`PathSafeName` is the type of every name that
+becomes part of a path (a run or campaign directory, a figure file).
 """
 
 from __future__ import annotations
@@ -11,11 +12,12 @@ from __future__ import annotations
 import difflib
 import math
 import tomllib
+import unicodedata
 from pathlib import Path
 from types import UnionType
 from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError
 
 from auvtrack.errors import ConfigError
 
@@ -26,6 +28,50 @@ class Frozen(BaseModel):
     """Base of every configuration model: immutable, unknown keys rejected."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+
+
+#: Longest name (characters; and bytes in UTF-8, of the 255 a directory entry may have,
+#: leaving room for the suffixes added to it, such as a run directory's time stamp).
+NAME_MAX_CHARS = 100
+NAME_MAX_BYTES = 200
+NAME_RULE = (
+    f"a name becomes a file or directory name: 1 to {NAME_MAX_CHARS} characters "
+    f"(at most {NAME_MAX_BYTES} bytes in UTF-8), letters, digits, spaces and punctuation "
+    "other than '/', '\\' and ':', no '..', not starting with '.' or '-', no leading or "
+    "trailing whitespace, no control characters"
+)
+
+
+def path_safe_name(name: str) -> str:
+    """``name`` unchanged if it can be one path component on any common file system.
+
+    Raises
+    ------
+    ValueError
+        Naming the rule broken and :data:`NAME_RULE` (pydantic locates it at the key).
+    """
+    problem = None
+    if not name:
+        problem = "empty"
+    elif len(name) > NAME_MAX_CHARS or len(name.encode("utf-8")) > NAME_MAX_BYTES:
+        problem = f"too long ({len(name)} characters, {len(name.encode('utf-8'))} bytes)"
+    elif bad := next((c for c in name if unicodedata.category(c).startswith("C")), None):
+        problem = f"contains the control or format character {bad!r}"
+    elif bad := next((c for c in "/\\:" if c in name), None):
+        problem = f"contains {bad!r}"
+    elif ".." in name:
+        problem = "contains '..'"
+    elif name[0] in ".-":
+        problem = f"starts with {name[0]!r}"
+    elif name.strip() != name:
+        problem = "has leading or trailing whitespace"
+    if problem is not None:
+        raise ValueError(f"{problem}; {NAME_RULE}")
+    return name
+
+
+#: A name that becomes part of a path: a scenario's, a campaign's, a mission's.
+PathSafeName = Annotated[str, AfterValidator(path_safe_name)]
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
