@@ -1,6 +1,7 @@
 """Gains files (auvtrack.control.presets) and the "learning" preset: the loader against the
 paper's tuning and its error paths, the identifiable-error measure against the plant's own
-forces, and the preset's convergence on its mission (docs/learning.md)."""
+forces, and the preset's convergence on its mission (docs/learning.md); the similarity rule
+similar_gains and the "bluerov2-heavy" preset it generates (docs/bluerov2.md)."""
 
 from __future__ import annotations
 
@@ -8,22 +9,28 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.linalg
 from scipy.integrate import cumulative_simpson
 
 from auvtrack.actuators.allocation import Allocator
+from auvtrack.actuators.motor import bandwidth, load_thruster_model
 from auvtrack.control.presets import (
     identifiable_errors,
     load_gains,
     load_preset,
     mission_regressors,
     shipped_gains,
+    similar_gains,
+    similarity_ratios,
 )
 from auvtrack.control.speed_gradient import SpeedGradient, ideal_matrices, paper_gains
 from auvtrack.dynamics import model as mdl
 from auvtrack.dynamics.kinematics import jacobian_inv, rotation_nb
-from auvtrack.dynamics.vehicle import load_vehicle
+from auvtrack.dynamics.spec import VehicleSpec
+from auvtrack.dynamics.vehicle import load_vehicle, shipped_vehicles, vehicle_from_spec
 from auvtrack.errors import ConfigError
 from auvtrack.guidance import load_mission
+from auvtrack.io.config import read_toml, validate
 from auvtrack.sim.engine import simulate
 from auvtrack.sim.integrators import RK4
 
@@ -57,7 +64,7 @@ def test_paper_file_is_the_papers_section_7_tuning() -> None:
 
 def test_every_shipped_preset_loads_and_is_named_after_its_file() -> None:
     files = shipped_gains()
-    assert {"paper", "learning"} <= set(files)
+    assert {"paper", "learning", "bluerov2-heavy"} <= set(files)
     for stem, path in files.items():
         preset = load_preset(path)
         assert preset.name == stem
@@ -130,9 +137,111 @@ def test_gamma_of_the_wrong_shape_or_count_is_rejected(tmp_path: Path) -> None:
 
 def test_unknown_preset_name_lists_the_shipped_ones() -> None:
     with pytest.raises(
-        ConfigError, match="unknown gains preset; shipped gains presets are learning, paper"
+        ConfigError,
+        match="unknown gains preset; shipped gains presets are bluerov2-heavy, learning, paper",
     ):
         load_gains("fast")
+
+
+# --- the similarity rule and the bluerov2-heavy preset ---------------------------------------
+
+
+def _diag_rates(kv: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """Eigenvalues of diag(M)^(-1/2) K_v diag(M)^(-1/2): the velocity-loop rates per DOF."""
+    r = 1.0 / np.sqrt(np.diag(m))
+    return np.linalg.eigvalsh(r[:, None] * kv * r[None, :])
+
+
+def _scaled_rexrov(c: float):
+    """The RexROV with mass, inertia and added mass times c (the same hull, heavier)."""
+    data = read_toml(shipped_vehicles()["rexrov"])
+    data["rigid_body"]["mass"] *= c
+    data["rigid_body"]["inertia"] = (c * np.asarray(data["rigid_body"]["inertia"])).tolist()
+    data["added_mass"]["matrix"] = (c * np.asarray(data["added_mass"]["matrix"])).tolist()
+    return vehicle_from_spec(validate(VehicleSpec, data))
+
+
+@pytest.mark.parametrize("base_name", ["paper", "learning"])
+def test_the_rule_on_its_own_base_vehicle_returns_the_base_gains_exactly(base_name) -> None:
+    """s_i = M_ii / M_ii = 1 exactly, so every entry comes back bit for bit (scalar Gamma_k
+    come back as their diagonal)."""
+    base = load_gains(base_name)
+    g = similar_gains("rexrov", base)
+    np.testing.assert_array_equal(similarity_ratios("rexrov"), np.ones(6))
+    for a, b in zip(g.arrays(), base.arrays(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert g.K_p == base.K_p
+
+
+def test_the_rule_keeps_the_velocity_loop_rates_and_the_adaptation_to_inertia_ratios() -> None:
+    """BlueROV2 Heavy: the eigenvalues of diag(M)^(-1/2) K_v diag(M)^(-1/2) equal the paper's
+    on the RexROV (the paper's K_v is diagonal: K_v,i / M_ii); its M is diagonal, so they are
+    also the generalized eigenvalues of (K_v, M). Gamma_k / K_v is the paper's entry by entry
+    (the relative adaptation rates), K_p is the paper's."""
+    blue, rex = load_vehicle("bluerov2-heavy"), load_vehicle("rexrov")
+    m, m0 = blue.structure(0.0).M, rex.structure(0.0).M
+    kp, kv, gam, _, _ = similar_gains(blue).arrays()
+    kp0, kv0, gam0, _, _ = paper_gains().arrays()
+    np.testing.assert_array_equal(kp, kp0)
+    np.testing.assert_allclose(_diag_rates(kv, m), _diag_rates(kv0, m0), rtol=1e-12)
+    np.testing.assert_allclose(
+        np.sort(scipy.linalg.eigh(kv, m, eigvals_only=True)),
+        np.sort(np.diag(kv0) / np.diag(m0)),
+        rtol=1e-12,
+    )
+    for k in range(17):
+        np.testing.assert_allclose(
+            np.diag(gam[k]) / np.diag(kv), np.diag(gam0[k]) / np.diag(kv0), rtol=1e-12
+        )
+        assert np.count_nonzero(gam[k] - np.diag(np.diag(gam[k]))) == 0
+
+
+def test_on_the_same_hull_scaled_the_rule_keeps_the_generalized_eigenvalues() -> None:
+    """For M = c M_rexrov (mass, inertia and added mass times c) the rule gives c K_v and
+    c Gamma_k: the generalized eigenvalues of (K_v, M), the closed-loop velocity modes
+    (13-63 1/s), are the paper's on the RexROV, couplings of M included."""
+    c = 0.02
+    veh = _scaled_rexrov(c)
+    np.testing.assert_allclose(similarity_ratios(veh), c, rtol=1e-12)
+    g = similar_gains(veh)
+    kv, kv0 = g.arrays()[1], paper_gains().arrays()[1]
+    lam = scipy.linalg.eigh(kv, veh.structure(0.0).M, eigvals_only=True)
+    lam0 = scipy.linalg.eigh(kv0, load_vehicle("rexrov").structure(0.0).M, eigvals_only=True)
+    np.testing.assert_allclose(lam, lam0, rtol=1e-10)
+    assert 13.0 < lam0.min() and lam0.max() < 64.0
+    np.testing.assert_allclose(g.arrays()[2], c * paper_gains().arrays()[2], rtol=1e-12)
+
+
+def test_the_bluerov2_preset_file_is_the_rule_to_four_digits() -> None:
+    """data/controllers/bluerov2-heavy.toml holds similar_gains("bluerov2-heavy") rounded to
+    4 significant digits (relative error <= 5e-4 in every entry), and its header names the
+    command that regenerates it."""
+    preset = load_preset("bluerov2-heavy")
+    rule = similar_gains("bluerov2-heavy")
+    for a, b in zip(preset.gains.arrays(), rule.arrays(), strict=True):
+        np.testing.assert_allclose(a, b, rtol=5e-4, atol=0.0)
+    text = Path(preset.file).read_text()
+    assert "python docs/scripts/bluerov2_gains.py > src/auvtrack/data/controllers/" in text
+
+
+def test_the_bluerov2_gains_fit_the_t200_chain() -> None:
+    """The fastest velocity-loop rate sits well below the T200 speed loop's -3 dB bandwidth at
+    its 35 N rating (more than 5 times), and a velocity error of 0.1 m/s or 0.1 rad/s in any
+    one DOF asks no thruster (allocation B^+, eq. (3)) for more than half its 35 N."""
+    veh = load_vehicle("bluerov2-heavy")
+    kv = similar_gains(veh).arrays()[1]
+    spec = load_thruster_model("t200")
+    rate = np.diag(kv) / np.diag(veh.structure(0.0).M)
+    assert bandwidth(spec, n0=spec.n_max) > 5.0 * rate.max()
+    alloc = Allocator.build(veh)
+    assert np.all(alloc.f_max == spec.max_thrust)
+    ask = np.abs(alloc.b_pinv @ (0.1 * kv)).max(axis=0)
+    assert ask.max() < 0.5 * spec.max_thrust
+
+
+def test_the_rule_names_an_unknown_vehicle() -> None:
+    with pytest.raises(ConfigError, match="unknown vehicle"):
+        similar_gains("no-such-rov")
 
 
 # --- the identifiable-error measure ----------------------------------------------------------

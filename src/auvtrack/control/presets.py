@@ -15,8 +15,13 @@ disk. A file holds::
 
 and is checked like every configuration file: unknown keys, a missing key and a gain that is
 not symmetric positive (semi-)definite are :class:`~auvtrack.errors.ConfigError` naming the
-file, the key and the value. Shipped presets: ``paper`` (the case study of paper Section 7)
-and ``learning`` (docs/learning.md).
+file, the key and the value. Shipped presets: ``paper`` (the case study of paper Section 7),
+``learning`` (docs/learning.md) and ``bluerov2-heavy`` (the paper's gains carried over to the
+BlueROV2 Heavy by :func:`similar_gains`, docs/bluerov2.md).
+
+:func:`similar_gains` is the tuning rule that carries the paper's gains, tuned for a work-class
+ROV of about two tonnes, to another vehicle by dynamic similarity of its inertia: the same
+closed-loop rates per degree of freedom, the same relative adaptation rates.
 
 The adaptive law never uses the ideal matrices U_k*, but how far it has come towards them is
 what a user of a "learning" preset wants to see. ``||U_k - U_k*||_F`` (the ``u_error``
@@ -48,12 +53,15 @@ from pydantic import Field
 
 from auvtrack.control.speed_gradient import (
     N_U,
+    Mat,
     SpeedGradientGains,
     ideal_matrices,
+    paper_gains,
     regressors,
     tracking_errors,
 )
 from auvtrack.dynamics.kinematics import jacobian_inv
+from auvtrack.dynamics.vehicle import Vehicle, load_vehicle
 from auvtrack.io.config import Frozen, read_toml, resolve_file, shipped_files, validate
 
 #: Keys of a gains file that are handed to :class:`SpeedGradientGains`.
@@ -139,6 +147,108 @@ def load_preset(name_or_path: str | Path) -> GainsPreset:
 def load_gains(name_or_path: str | Path) -> SpeedGradientGains:
     """The gains of a preset (shipped name or path); see :func:`load_preset`."""
     return load_preset(name_or_path).gains
+
+
+#: The vehicle the paper's gains (:func:`~auvtrack.control.speed_gradient.paper_gains`) are
+#: taken to be tuned for: a work-class ROV of about two tonnes (derivation note).
+SIMILARITY_BASE_VEHICLE = "rexrov"
+
+
+def similarity_ratios(
+    vehicle: Vehicle | str | Path,
+    base_vehicle: Vehicle | str | Path = SIMILARITY_BASE_VEHICLE,
+    *,
+    time: float = 0.0,
+) -> np.ndarray:
+    """The ratios s_i = M_ii / M_ii,base of the inertia diagonals (M = M_RB + M_A) at ``time``.
+
+    Parameters
+    ----------
+    vehicle, base_vehicle : Vehicle, or a shipped name or path
+        The vehicle to tune and the one the base gains were tuned for.
+    time : float
+        Instant of M [s] (its parameters before any later sample pickup).
+
+    Returns
+    -------
+    (6,) float
+        s_i, dimensionless per DOF [surge, sway, heave, roll, pitch, yaw], all > 0.
+    """
+    m = np.diag(_vehicle(vehicle).structure(time).M)
+    m0 = np.diag(_vehicle(base_vehicle).structure(time).M)
+    return np.asarray(m / m0, dtype=float)
+
+
+def similar_gains(
+    vehicle: Vehicle | str | Path,
+    base: SpeedGradientGains | None = None,
+    base_vehicle: Vehicle | str | Path = SIMILARITY_BASE_VEHICLE,
+    *,
+    time: float = 0.0,
+) -> SpeedGradientGains:
+    """Speed-gradient gains for ``vehicle`` by dynamic similarity with ``base`` on
+    ``base_vehicle`` (the paper's Section 7 gains on the RexROV by default).
+
+    With S = diag(s_i), s_i = M_ii / M_ii,base (:func:`similarity_ratios`; M = M_RB + M_A):
+
+        K_p     = K_p,base                                  [1/s]
+        K_v     = S^(1/2) K_v,base S^(1/2)      (diagonal: K_v,i = s_i K_v,i,base)
+        Gamma_k = S^(1/2) Gamma_k,base S^(1/2)  (scalar gamma I: diag(gamma s_i))
+
+    adaptation switches and leakage unchanged. Why (docs/bluerov2.md): the law's error
+    dynamics with the plant compensated are eta~' = J v~ - K_p eta~ and M v~' = -K_v v~ -
+    J^T eta~ (derivation note), so K_p is a rate and keeps its value, and diag(M)^-1 K_v
+    holds the velocity-loop rates K_v,i / M_ii, which the rule keeps per DOF:
+    diag(M)^(-1/2) K_v diag(M)^(-1/2) is the same matrix for both vehicles. Row i of every
+    U_k* is a force or moment of DOF i; if it scales with M_ii, U_k' = -Gamma_k v~ phi_k^T
+    keeps its relative rate (U_k' / U_k*) with Gamma_k scaled like K_v, and the two parts of
+    V (eq. (14)), 1/2 v~^T M v~ and 1/2 tr((U_k - U_k*)^T Gamma_k^-1 (U_k - U_k*)), scale
+    alike. Linear damping is left out on purpose: once U_7 -> D_l the law cancels it, and
+    the rate it guarantees (V' = -v~^T K_v v~ - ...) is that of K_v alone.
+
+    Applied to the base vehicle itself, s_i = 1 exactly and the base gains come back
+    entry for entry.
+
+    Parameters
+    ----------
+    vehicle : Vehicle, or a shipped name or path
+        The vehicle to tune.
+    base : SpeedGradientGains, optional
+        Gains tuned for ``base_vehicle``; :func:`paper_gains` when None.
+    base_vehicle : Vehicle, or a shipped name or path
+        The vehicle ``base`` is tuned for (the RexROV).
+    time : float
+        Instant of both inertia matrices [s].
+
+    Returns
+    -------
+    SpeedGradientGains
+        K_v and Gamma_k as 6 numbers (diagonal) where the base entry is a scalar or
+        diagonal, 6x6 where it is a full matrix.
+    """
+    base = paper_gains() if base is None else base
+    s = similarity_ratios(vehicle, base_vehicle, time=time)
+    return base.model_copy(
+        update={
+            "K_v": _similar(base.K_v, s),
+            "gamma": [_similar(g, s) for g in base.gamma],
+        }
+    )
+
+
+def _vehicle(v: Vehicle | str | Path) -> Vehicle:
+    return v if isinstance(v, Vehicle) else load_vehicle(v)
+
+
+def _similar(value: Mat, s: np.ndarray) -> Mat:
+    """S^(1/2) A S^(1/2) for A given as a scalar (A = a I), 6 numbers (diagonal) or 6x6."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0:
+        return [float(a) * float(x) for x in s]
+    if a.ndim == 1:
+        return [float(x) for x in a * s]
+    r = np.sqrt(s)
+    return (r[:, None] * a * r[None, :]).tolist()
 
 
 def mission_regressors(reference: Any, interval: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
