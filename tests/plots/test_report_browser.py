@@ -5,8 +5,9 @@ decoded at the size its own header states.
 
 Chromium is driven over the DevTools protocol on a pipe (``--remote-debugging-pipe``:
 JSON messages ended by a NUL byte on file descriptors 3 and 4), with the standard library
-only; no port is opened. Chromium is a system package, not a Python one: CI installs it
-(``.ci/run``); where it is missing the tests fail and say how to install it.
+only; no port is opened. Chromium is a system package, not a Python one: ``bash scripts/dev
+test`` finds it or installs it (or stops before the tests saying how); pytest run directly
+where it is missing fails these tests saying how to install it.
 """
 
 from __future__ import annotations
@@ -95,7 +96,8 @@ def chromium_path() -> str:
             "headless Chromium is needed to render the report and was not found "
             f"(looked for ${CHROMIUM_ENV}, then 'chromium' and 'chromium-browser' on PATH). "
             "Install it from Debian's packages: `apt-get install -y chromium` "
-            "(CI does this in .ci/run), or point $AUVTRACK_CHROMIUM at a Chromium binary.",
+            "(`bash scripts/dev test` does this when run as root), "
+            "or point $AUVTRACK_CHROMIUM at a Chromium binary.",
             pytrace=False,
         )
     return exe
