@@ -17,6 +17,7 @@ from typing import Any, Literal
 import numpy as np
 
 from auvtrack.actuators.observer import N_CHAIN
+from auvtrack.control.base import PythonController
 from auvtrack.control.pid import PID as PIDController
 from auvtrack.control.speed_gradient import GROUP_NAMES, SpeedGradient
 from auvtrack.dynamics import model as mdl
@@ -47,6 +48,7 @@ from auvtrack.sim.loop import (
     B_F_IDEAL,
     B_VA,
     EULER,
+    EXTERNAL,
     IDEAL,
     OPEN_LOOP,
     PID,
@@ -63,11 +65,13 @@ from auvtrack.sim.monitors import (
     actuator_channels,
     chain_channels,
     pid_channels,
+    sampled_channels,
     speed_gradient_channels,
 )
 from auvtrack.sim.result import DIMS, Channel, ResultWriter, SimulationResult
+from auvtrack.sim.sampled import CONTROLLER_FAILED, SampledDriver, drive, segment
 
-Controller = SpeedGradient | PIDController
+Controller = SpeedGradient | PIDController | PythonController
 
 #: Default logging interval of the adaptive matrices U when the log is faster [s].
 ADAPTIVE_LOG_INTERVAL = 0.1
@@ -99,6 +103,13 @@ VERIFIED_ACCURACY = {
         "sampling mission through a 60 kg sample pickup: position and attitude error < 1e-6 "
         "(tests/sim/test_full_thrusters.py; whole mission vs RK4 at 1.25e-4 s: 4.0e-7 m, "
         "benchmarks/README.md)"
+    ),
+    "sampled": (
+        "sampled plain-Python controller (zero-order hold, delay in whole steps) on the "
+        "fixed-step engine: the held commands and delays reproduce the exact discrete closed "
+        "loop of a double integrator (scipy.signal.cont2discrete with delay states) to "
+        "1e-10; between samples the plant and thrusters integrate as in a continuous run "
+        "with that engine (tests/sim/test_sampled.py)"
     ),
     "exponential_rk4+full": (
         "closed loop with full thruster dynamics and observer, exponential RK4 (Krogstad) at "
@@ -306,9 +317,11 @@ def simulate(
         ctrl_kind = PID
     elif isinstance(controller, SpeedGradient):
         ctrl_kind = SPEED_GRADIENT
+    elif isinstance(controller, PythonController):
+        ctrl_kind = EXTERNAL
     else:
         raise ConfigError(
-            "must be a SpeedGradient, ComputedTorque or PID controller",
+            "must be a SpeedGradient, ComputedTorque, PID or PythonController",
             key="controller",
             value=type(controller).__name__,
         )
@@ -347,6 +360,29 @@ def simulate(
         chain=None if chain is None else chain.arrays(),
         n_ctrl=n_ctrl,
     )
+    driver: SampledDriver | None = None
+    if isinstance(controller, PythonController):
+        assert reference is not None
+        if not isinstance(integ, RK4 | MultirateRK4 | ExponentialRK4):
+            raise ConfigError(
+                "a sampled Python controller runs with the fixed-step engines "
+                "(exponential_rk4, rk4, multirate_rk4)",
+                key="integrator",
+                value=integ.name,
+            )
+        if not (integ.dt > 0.0 and math.isfinite(integ.dt)):
+            raise ConfigError("RK4 step must be a finite number > 0", key="dt", value=integ.dt)
+        driver = SampledDriver(
+            controller,
+            ctx,
+            vehicle,
+            reference,
+            t0,
+            integ.dt,
+            max(1, math.ceil(duration / integ.dt - 1e-9)),
+            seed,
+            np.zeros(0) if actuators is None else actuators.f_max,
+        )
     if isinstance(controller, PIDController):
         x0 = np.concatenate([eta0, nu0, controller.z0])
     elif isinstance(controller, SpeedGradient):
@@ -357,6 +393,11 @@ def simulate(
         q0 = np.empty(4)
         quaternion_from_euler(eta0[3], eta0[4], eta0[5], q0)
         x0 = np.concatenate([eta0[:3], q0, nu0])
+    if driver is not None:
+        # the first sample, at t0: nothing applied yet (zeros); its command is held from t0
+        # (or queued), and the thrusters start in steady state under what is held
+        # (a controller that fails here stops the run at t0: drive() logs x0 alone)
+        driver.start(x0)
     if chain is not None:
         # the thrusters start in steady state under the thrust the controller asks for
         n_thr = chain.n
@@ -393,13 +434,22 @@ def simulate(
                 "term": list(VDOT_TERMS),
             }
         )
+    if driver is not None:
+        coords["dof"] = ["surge", "sway", "heave", "roll", "pitch", "yaw"]
     gains = controller.gains.arrays() if isinstance(controller, SpeedGradient) else None
     monitor_s = [0.0]
 
     def monitors(
-        t_log: np.ndarray, x_log: np.ndarray, index0: int, st: int
+        t_log: np.ndarray,
+        x_log: np.ndarray,
+        index0: int,
+        st: int,
+        held: np.ndarray | None = None,
+        ctrl_channels: dict[str, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, dict[str, Channel]]:
-        """Every channel at the log points (t_log, x_log), the ``index0``-th of the run on."""
+        """Every channel at the log points (t_log, x_log), the ``index0``-th of the run on;
+        ``held``, ``ctrl_channels``: a sampled controller's command in effect at each point
+        and its own channels (:mod:`auvtrack.sim.sampled`)."""
         w0 = _time.perf_counter()
         # a run that diverged logged huge (finite) states before it stopped: the monitors
         # of those instants overflow to inf, which is what they are
@@ -412,6 +462,7 @@ def simulate(
                 x_log,
                 None if actuators is None else actuators.f_max,
                 act_mode != IDEAL and getattr(actuators, "static", False),
+                held,
             )
             channels.update(act_ch)
             if chain is not None:
@@ -428,6 +479,8 @@ def simulate(
                 )
             elif is_pid and reference is not None:
                 channels.update(pid_channels(reference, t_log, x_log))
+            elif driver is not None:
+                channels.update(sampled_channels(reference, t_log, x_log, ctrl_channels or {}))
         monitor_s[0] += _time.perf_counter() - w0
         return t_log, channels
 
@@ -495,7 +548,41 @@ def simulate(
             x_buf = np.empty((chunk // log_every + 2, x0.shape[0]))
             status, n_log, t_stop, bad, substeps = OK, 0, t0, -1, 0
             x_start = x0
-            for begin in range(0, n_steps, chunk):
+            if driver is not None:
+                work = rk4_workspace(x0.shape[0], 0 if chain is None else chain.n)
+                n_log_seen = [0]
+
+                def run_segment(
+                    x: np.ndarray,
+                    begin: int,
+                    end: int,
+                    tb: np.ndarray,
+                    xb: np.ndarray,
+                    measure: bool,
+                    meas: np.ndarray,
+                ) -> tuple[int, int, float, int, int]:
+                    return segment(
+                        x, t0, dt, begin, end, n_steps, t_end, breaks, log_every, ctx, tb, xb,
+                        chain_sub, hist, etd, counts, work, measure, meas,
+                    )
+
+                def flush(
+                    tl: np.ndarray, xl: np.ndarray, hl: np.ndarray, cl: dict[str, np.ndarray],
+                    st: int,
+                ) -> None:
+                    joined.add(*monitors(tl, xl, n_log_seen[0], st, hl, cl))
+                    n_log_seen[0] += tl.shape[0]
+
+                w0 = _time.perf_counter()
+                status, n_log, t_stop, bad, substeps = drive(
+                    driver, x0, run_segment, work, hist, log_every, MONITOR_CHUNK, flush,
+                    progress, t_end,
+                )
+                integration_s += _time.perf_counter() - w0 - monitor_s[0]
+                n_steps_done = n_steps
+            else:
+                n_steps_done = 0
+            for begin in range(n_steps_done, n_steps, chunk):
                 end = min(n_steps, begin + chunk)
                 w0 = _time.perf_counter()
                 status, n_new, t_stop, bad, sub = rk4_run(
@@ -544,6 +631,7 @@ def simulate(
                     nfev=4 * n_exp + 7 * n_mr,
                 )
         elif isinstance(integ, ScipyReference):
+            assert driver is None  # refused above
             n_log = math.floor(duration / log_interval + 1e-9) + 1
             t_eval = t0 + log_interval * np.arange(n_log)
             if t_eval[-1] < t_end - 1e-12:
@@ -579,23 +667,34 @@ def simulate(
         key: str = integ.name if controller is None or integ.name != "rk4" else "rk4+closed_loop"
         if integ.name in ("multirate_rk4", "exponential_rk4"):
             key = f"{integ.name}+full"
+        if driver is not None:
+            key = "sampled"
+            solver.update(
+                controller_rate_hz=driver.ctrl.rate_hz,
+                controller_delay_s=driver.ctrl.delay,
+                controller_samples=driver.n_samples,
+                controller_update_s=driver.callback_s,
+            )
         solver["verified_accuracy"] = VERIFIED_ACCURACY[key]
 
         state_names = _state_names(attitude)
         if isinstance(controller, PIDController):
             state_names += [f"z.{c}" for c in DIMS["pose"]]
-        elif controller is not None:
+        elif isinstance(controller, SpeedGradient):
             state_names += [
                 f"U{g + 1}[{i},{j}]" for g in range(17) for i in range(6) for j in range(6)
             ]
         if chain is not None:
             state_names += [f"chain{i}.{j}" for i in range(chain.n) for j in range(N_CHAIN)]
         message = _status_message(status, t_stop, bad, state_names, pitch_margin)
+        status_name = STATUS[status]
+        if driver is not None and driver.failure is not None:
+            status_name, message = CONTROLLER_FAILED, driver.failure
         channels, t_log = joined.result()
         result = SimulationResult(
             time=t_log,
             channels=channels,
-            status=STATUS[status],
+            status=status_name,
             message=message,
             scenario=scenario
             or {

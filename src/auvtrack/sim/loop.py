@@ -98,6 +98,11 @@ QUATERNION = 1
 OPEN_LOOP = 0
 SPEED_GRADIENT = 1
 PID = 2
+#: A sampled controller outside the compiled loop (plain Python): tau_cmd is the value of
+#: the thrust schedule, a constant that the engine's driver sets at each instant a command
+#: takes effect (zero-order hold); the loop is closed (the thrusters' chains run) but no law
+#: is evaluated here.
+EXTERNAL = 3
 
 #: Actuator modes: the vehicle receives tau_cmd; or B f with f allocated and saturated;
 #: or B f with f through the static thruster characteristic (4)/(39); or B f with f from
@@ -403,7 +408,7 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
                 tau_cmd,
                 out[U_OFFSET : U_OFFSET + nc],
             )
-        else:
+        elif ctrl == PID:
             pid_control_ws(
                 x[0:6],
                 x[6:12],

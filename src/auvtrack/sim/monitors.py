@@ -99,15 +99,22 @@ def _signals_kernel(
     wrenches: np.ndarray,
     scale: np.ndarray,
     blocks: np.ndarray,
+    held: np.ndarray,
 ) -> None:
     """The loop's signals at every log point: wrenches (n, 3, 6) = tau_cmd, tau_t, tau_c;
     the current into wrenches[:, 3, :3]; the allocation scale (n,); the per-thruster
-    blocks (n, N_BLOCKS, n_thr)."""
+    blocks (n, N_BLOCKS, n_thr). ``held`` (n, 6), when it has rows: the wrench a sampled
+    controller had in effect at each point (the constant of the thrust schedule is set to
+    it first; :data:`auvtrack.sim.loop.EXTERNAL`)."""
     sig = ctx[16]
     n_thr = blocks.shape[2]
     scratch = np.empty(x_log.shape[1])
+    p0 = ctx[2][0]
     for i in range(t_log.shape[0]):
         t = t_log[i]
+        if held.shape[0] > 0:
+            for a in range(6):
+                p0[a] = held[i, a]
         control_signals(t, t, x_log[i], ctx, scratch)
         for a in range(6):
             wrenches[i, 0, a] = sig[SIG_TAU_CMD + a]
@@ -121,7 +128,9 @@ def _signals_kernel(
                 blocks[i, b, j] = sig[SIG_F + b * n_thr + j]
 
 
-def _signals(ctx: Any, t_log: np.ndarray, x_log: np.ndarray) -> dict[str, np.ndarray]:
+def _signals(
+    ctx: Any, t_log: np.ndarray, x_log: np.ndarray, held: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
     n = t_log.shape[0]
     n_thr = ctx[14][2].shape[0]
     wrenches = np.zeros((n, 4, 6))
@@ -134,6 +143,7 @@ def _signals(ctx: Any, t_log: np.ndarray, x_log: np.ndarray) -> dict[str, np.nda
         wrenches,
         scale,
         blocks,
+        np.empty((0, 6)) if held is None else np.ascontiguousarray(held, dtype=float),
     )
     out = {
         "tau_cmd": wrenches[:, 0].copy(),
@@ -149,10 +159,16 @@ def _signals(ctx: Any, t_log: np.ndarray, x_log: np.ndarray) -> dict[str, np.nda
 
 
 def actuator_channels(
-    ctx: Any, t_log: np.ndarray, x_log: np.ndarray, f_max: np.ndarray | None, static: bool
+    ctx: Any,
+    t_log: np.ndarray,
+    x_log: np.ndarray,
+    f_max: np.ndarray | None,
+    static: bool,
+    held: np.ndarray | None = None,
 ) -> tuple[dict[str, Channel], dict[str, np.ndarray]]:
-    """Commanded and applied wrench, and per-thruster thrust (and shaft rate, inflow)."""
-    s = _signals(ctx, t_log, x_log)
+    """Commanded and applied wrench, and per-thruster thrust (and shaft rate, inflow);
+    ``held``: the commands a sampled controller had in effect (:func:`_signals_kernel`)."""
+    s = _signals(ctx, t_log, x_log, held)
     ch = {
         "tau_cmd_b": Channel(s["tau_cmd"], WRENCH_UNITS, ("wrench",), "commanded wrench"),
         "tau_t_b": Channel(s["tau_t"], WRENCH_UNITS, ("wrench",), "thrust wrench applied"),
@@ -452,8 +468,8 @@ def speed_gradient_channels(
     }
 
 
-def pid_channels(reference: Any, t_log: np.ndarray, x_log: np.ndarray) -> dict[str, Channel]:
-    """Reference, tracking error and integral state of the PID baseline."""
+def _tracking(reference: Any, t_log: np.ndarray, x_log: np.ndarray) -> dict[str, Channel]:
+    """Reference and tracking error at the log points."""
     n = t_log.shape[0]
     eta_r = np.array([reference.evaluate(float(t))[0] for t in t_log]).reshape(n, 6)
     e = x_log[:, :6] - eta_r
@@ -461,6 +477,28 @@ def pid_channels(reference: Any, t_log: np.ndarray, x_log: np.ndarray) -> dict[s
     return {
         "eta_r_n": Channel(eta_r, POSE_UNITS, ("pose",), "reference pose eta_r"),
         "eta_err": Channel(e, POSE_UNITS, ("pose",), "tracking error eta - eta_r (yaw wrapped)"),
+    }
+
+
+def sampled_channels(
+    reference: Any, t_log: np.ndarray, x_log: np.ndarray, ctrl: dict[str, np.ndarray]
+) -> dict[str, Channel]:
+    """Reference, tracking error and a sampled Python controller's own channels (each as
+    ``ctrl.<name>``: the value it last reported at or before each log point; NaN before its
+    first report)."""
+    out = _tracking(reference, t_log, x_log)
+    for name, data in ctrl.items():
+        dims: tuple[str, ...] = () if data.ndim == 1 else ("dof",)
+        out[f"ctrl.{name}"] = Channel(
+            data.copy(), "", dims, "reported by the controller (held between samples)"
+        )
+    return out
+
+
+def pid_channels(reference: Any, t_log: np.ndarray, x_log: np.ndarray) -> dict[str, Channel]:
+    """Reference, tracking error and integral state of the PID baseline."""
+    return {
+        **_tracking(reference, t_log, x_log),
         "z_int": Channel(
             x_log[:, U_OFFSET : U_OFFSET + 6].copy(),
             "m s,m s,m s,rad s,rad s,rad s",

@@ -1,0 +1,424 @@
+"""The segment driver of a sampled plain-Python controller (issue 18, items 3-4).
+
+Between two instants at which something sampled happens the compiled engine integrates the
+whole continuous system (plant, thruster chains, observer) with the command held constant:
+the command is the constant of the thrust schedule, which the loop reads as ``tau_cmd``
+with its controller code :data:`~auvtrack.sim.loop.EXTERNAL`. At each such instant, in this
+order (docs/python-controllers.md, "Time"):
+
+1. at a sample instant t_k = t0 + k T the measurement is taken: the state, the reference and
+   the loop's signals as they arrive at t_k (under the command held until then);
+2. a delayed command whose time has come takes effect (the held wrench changes);
+3. at a sample instant, the user's ``update`` is called with that measurement, and its
+   command is held from t_k (no delay) or queued for t_k + delay.
+
+Sample instants and effect instants are whole numbers of the engine's steps from t0, so they
+are points of its grid (:func:`auvtrack.sim.integrators.rk4_run` is called once per segment
+on the run's own grid, with the mass jumps and other breakpoints inside a segment as in a
+continuous run). What the result records is what was applied: the held command at every log
+point (right-continuous: at an instant where the command changes, the new one) and the
+controller's own channels as it last reported them.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+import zlib
+from collections import deque
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from auvtrack.control.base import (
+    Command,
+    ControllerSetup,
+    Measurement,
+    PythonController,
+    user_traceback,
+)
+from auvtrack.errors import ConfigError
+from auvtrack.sim.integrators import OK, rk4_run
+from auvtrack.sim.loop import B_F, B_SAT, SIG_F, SIG_SCALE, SIG_TAU_T, control_signals
+
+#: Status of a run stopped by its Python controller (raised, or returned a bad command).
+CONTROLLER_FAILED = "controller_failed"
+
+#: Tolerance, relative to the step, on whole numbers of steps (sample period, delay).
+_WHOLE = 1e-9
+
+#: Layout of the flat measurement buffer :func:`segment` fills (per-thruster blocks after
+#: M_F, each n_thr long: thrust, then the voltage-saturation flags).
+M_ETA, M_NU, M_ETA_R, M_DETA_R, M_DDETA_R, M_TAU_CMD, M_TAU_T = (6 * i for i in range(7))
+M_SCALE = 42
+M_F = 43
+
+
+def measurement_size(n_thrusters: int) -> int:
+    return M_F + 2 * n_thrusters
+
+
+@njit(cache=True)
+def segment(
+    x0: np.ndarray,
+    t0: float,
+    dt: float,
+    begin: int,
+    end: int,
+    n_steps: int,
+    t_final: float,
+    breaks: np.ndarray,
+    log_every: int,
+    ctx: Any,
+    t_log: np.ndarray,
+    x_log: np.ndarray,
+    chain_substeps: int,
+    hist: np.ndarray,
+    etd: Any,
+    counts: np.ndarray,
+    work: Any,
+    measure: bool,
+    meas: np.ndarray,
+) -> tuple[int, int, float, int, int]:
+    """One segment between sampled instants: :func:`~auvtrack.sim.integrators.rk4_run` for
+    the grid steps ``begin <= k < end``, then (``measure``) the measurement at the segment's
+    end into ``meas`` (layout ``M_*``): the state, the reference and its two derivatives, and
+    the loop's signals under the command held over the segment (the left limits at the
+    sample instant). One compiled call per segment: the context is unboxed once."""
+    st, n_new, t_stop, bad, sub = rk4_run(
+        x0, t0, dt, begin, end, n_steps, t_final, breaks, log_every, ctx, t_log, x_log,
+        chain_substeps, hist, etd, counts, work,
+    )
+    if st == OK and measure:
+        x = work[0]
+        t = t_final if end == n_steps else t0 + end * dt
+        control_signals(t, t, x, ctx, work[3])
+        sig = ctx[16]
+        eta_r = ctx[13][0]
+        held = ctx[2][0]
+        n_thr = (meas.shape[0] - M_F) // 2
+        for i in range(6):
+            meas[M_ETA + i] = x[i]
+            meas[M_NU + i] = x[6 + i]
+            meas[M_ETA_R + i] = eta_r[0, i]
+            meas[M_DETA_R + i] = eta_r[1, i]
+            meas[M_DDETA_R + i] = eta_r[2, i]
+            meas[M_TAU_CMD + i] = held[i]
+            meas[M_TAU_T + i] = sig[SIG_TAU_T + i]
+        meas[M_SCALE] = sig[SIG_SCALE]
+        for j in range(n_thr):
+            meas[M_F + j] = sig[SIG_F + B_F * n_thr + j]
+            meas[M_F + n_thr + j] = sig[SIG_F + B_SAT * n_thr + j]
+    return st, n_new, t_stop, bad, sub
+
+
+def steps_of(value: float, dt: float, key: str, what: str, given: float) -> int:
+    """``value`` [s] as a whole number of engine steps ``dt``; a ConfigError naming ``key``
+    and the value ``given`` there otherwise."""
+    n = round(value / dt)
+    if abs(n * dt - value) > _WHOLE * max(dt, value):
+        k = max(1, math.ceil(value / dt))
+        raise ConfigError(
+            f"{what} {value:g} s must be a whole number of the engine's steps dt = {dt:g} s "
+            f"(the engine lands on every sample and effect instant); e.g. integrator.dt = "
+            f"{value / k:g}",
+            key=key,
+            value=given,
+        )
+    return n
+
+
+class SampledDriver:
+    """The held command and the controller's bookkeeping for one run.
+
+    Parameters
+    ----------
+    ctrl : PythonController
+    ctx : tuple
+        The loop's context; its thrust schedule must be a constant (its ``p0`` is the held
+        wrench).
+    vehicle, reference, t0, dt, n_steps, seed, f_max :
+        The run's.
+    """
+
+    def __init__(
+        self,
+        ctrl: PythonController,
+        ctx: Any,
+        vehicle: Any,
+        reference: Any,
+        t0: float,
+        dt: float,
+        n_steps: int,
+        seed: int,
+        f_max: np.ndarray,
+    ) -> None:
+        ts = ctx[2]
+        if ts[1].shape[0] != 0:
+            raise ConfigError(
+                "a sampled controller and an open-loop thrust schedule cannot be combined",
+                key="thrust",
+            )
+        self.ctrl, self.ctx, self.reference = ctrl, ctx, reference
+        self.held = ts[0]  # the constant the loop reads as tau_cmd (written in place)
+        self.held[:] = 0.0
+        self.t0, self.dt, self.n_steps = t0, dt, n_steps
+        self.m = steps_of(
+            ctrl.period, dt, "controller.rate_hz", "the sample period 1 / rate_hz =", ctrl.rate_hz
+        )
+        self.d = 0
+        if ctrl.delay:
+            self.d = steps_of(ctrl.delay, dt, "controller.delay", "the delay", ctrl.delay)
+        if ctrl.delay >= n_steps * dt:
+            raise ConfigError(
+                f"longer than the run ({n_steps * dt:g} s): no command would take effect",
+                key="controller.delay",
+                value=ctrl.delay,
+            )
+        self.queue: deque[tuple[int, np.ndarray]] = deque()
+        n_thr = f_max.shape[0]
+        self.n_thr = n_thr
+        # the measurement: read-only views on one flat buffer that segment() refills
+        self.buf = np.zeros(measurement_size(n_thr))
+
+        def view(a: int, n: int) -> np.ndarray:
+            v = self.buf[a : a + n]
+            v.flags.writeable = False
+            return v
+
+        self.meas = Measurement(
+            t=t0,
+            eta_n=view(M_ETA, 6),
+            nu_b=view(M_NU, 6),
+            eta_r_n=view(M_ETA_R, 6),
+            eta_r_dot_n=view(M_DETA_R, 6),
+            eta_r_ddot_n=view(M_DDETA_R, 6),
+            tau_cmd_b=view(M_TAU_CMD, 6),
+            tau_t_b=view(M_TAU_T, 6),
+            f_thr=view(M_F, n_thr),
+            alloc_scale=1.0,
+            voltage_saturated=view(M_F + n_thr, n_thr),
+        )
+        name = ctrl.name.encode()
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(zlib.crc32(name),)))
+        self.setup = ControllerSetup(
+            vehicle=vehicle,
+            period=ctrl.period,
+            delay=ctrl.delay,
+            rng=rng,
+            t0=t0,
+            n_thrusters=n_thr,
+            f_max=np.array(f_max, dtype=float),
+        )
+        self.channels: dict[str, np.ndarray] = {}
+        self.channel_shapes: dict[str, tuple[int, ...]] = {}
+        self.callback_s = 0.0
+        self.n_samples = 0
+        self.failure: str | None = None
+
+    # ------------------------------------------------------------------------------------
+    def boundaries(self) -> list[int]:
+        """Grid indices where something sampled happens, in order (the run's end last)."""
+        samples = range(0, self.n_steps, self.m)
+        pts = set(samples)
+        if self.d:
+            pts |= {k + self.d for k in samples if k + self.d < self.n_steps}
+        return [*sorted(pts), self.n_steps]
+
+    def is_sample(self, step: int) -> bool:
+        return step % self.m == 0 and step < self.n_steps
+
+    def start(self, x0: np.ndarray) -> None:
+        """``reset``, then the first sample at t0, where nothing has been applied yet (the
+        signals of the measurement are zero)."""
+        self.ctrl.obj.reset(self.setup)
+        b = self.buf
+        b[M_ETA : M_ETA + 6] = x0[0:6]
+        b[M_NU : M_NU + 6] = x0[6:12]
+        eta_r, deta_r, ddeta_r = self.reference.evaluate(self.t0)
+        b[M_ETA_R : M_ETA_R + 6] = eta_r
+        b[M_DETA_R : M_DETA_R + 6] = deta_r
+        b[M_DDETA_R : M_DDETA_R + 6] = ddeta_r
+        self.update(0)
+
+    def apply_due(self, step: int) -> bool:
+        """The queued commands due at ``step`` take effect (the last one wins); True when the
+        held wrench changed."""
+        changed = False
+        while self.queue and self.queue[0][0] <= step:
+            _, tau = self.queue.popleft()
+            self.held[:] = tau
+            changed = True
+        return changed
+
+    def update(self, step: int) -> bool:
+        """At a sample instant, the measurement in ``buf`` taken: call ``update``, hold its
+        command (no delay) or queue it. False when the controller failed (``failure``)."""
+        t = self.t0 + step * self.dt
+        self.meas.t = t
+        self.meas.alloc_scale = float(self.buf[M_SCALE]) if step else 1.0
+        w0 = time.perf_counter()
+        try:
+            out = self.ctrl.obj.update(t, self.meas)
+        except Exception as exc:
+            self.callback_s += time.perf_counter() - w0
+            tb = user_traceback(exc)
+            self.failure = (
+                f"controller {self.ctrl.label} raised at t = {t:.6g} s: "
+                f"{type(exc).__name__}: {exc}" + (f"\n{tb}" if tb else "")
+            )
+            return False
+        self.callback_s += time.perf_counter() - w0
+        tau = self._command(out, t)
+        if tau is None:
+            return False
+        self.n_samples += 1
+        if self.d == 0:
+            self.held[:] = tau
+        else:
+            self.queue.append((step + self.d, tau))
+        return True
+
+    def _command(self, out: Any, t: float) -> np.ndarray | None:
+        if type(out) is Command:
+            chans = out.channels
+            out = out.tau_b
+            if chans and not self._channels(chans, t):
+                return None
+        if type(out) is np.ndarray and out.shape == (6,) and out.dtype == np.float64:
+            tau = out.copy()
+        else:
+            try:
+                tau = np.array(out, dtype=float)
+            except (TypeError, ValueError) as exc:
+                self.failure = (
+                    f"controller {self.ctrl.label} at t = {t:.6g} s returned "
+                    f"{type(out).__name__}, not a wrench: {exc}"
+                )
+                return None
+            if tau.shape != (6,):
+                self.failure = (
+                    f"controller {self.ctrl.label} at t = {t:.6g} s returned a command of "
+                    f"shape {tau.shape}; a wrench has shape (6,) [N, N, N, N m, N m, N m]"
+                )
+                return None
+        # a sum is finite exactly when every entry is (barring an overflow of the sum)
+        if not math.isfinite(float(tau.sum())) and not np.isfinite(tau).all():
+            self.failure = (
+                f"controller {self.ctrl.label} at t = {t:.6g} s returned a non-finite "
+                f"command {tau.tolist()}"
+            )
+            return None
+        return tau
+
+    def _channels(self, chans: dict[str, Any], t: float) -> bool:
+        for name, value in chans.items():
+            arr = np.asarray(value, dtype=float)
+            shape = self.channel_shapes.setdefault(str(name), arr.shape)
+            if arr.shape != shape or arr.shape not in ((), (6,)):
+                self.failure = (
+                    f"controller {self.ctrl.label} at t = {t:.6g} s reported channel "
+                    f"{name!r} of shape {arr.shape}; a channel is a number or a 6-vector, "
+                    f"the same at every call (first: {shape})"
+                )
+                return False
+            self.channels[str(name)] = arr.copy()
+        return True
+
+
+def drive(
+    driver: SampledDriver,
+    x0: np.ndarray,
+    run_segment: Any,
+    work: tuple[np.ndarray, ...],
+    hist: np.ndarray,
+    log_every: int,
+    chunk_logs: int,
+    flush: Any,
+    progress: Any,
+    t_end: float,
+) -> tuple[int, int, float, int, int]:
+    """Integrate segment by segment between the driver's boundaries, the first sample (at
+    t0) taken already (:meth:`SampledDriver.start`).
+
+    ``run_segment(x, begin, end, t_buf, x_buf, measure, meas)`` is the engine's compiled
+    call for the grid steps ``begin <= k < end`` (:func:`segment`, logging into the buffers
+    it is given from their start); ``work[0]`` holds the state after it. ``flush(t, x,
+    held, channels, status)`` receives the log points in chunks of about ``chunk_logs``,
+    each with the command in effect there (right-continuous) and the controller's channels
+    as last reported.
+
+    Returns (status, n_logged, t_stop, bad_index, n_substeps) as the compiled loop does;
+    ``driver.failure`` is set when the controller stopped the run.
+    """
+    bounds = driver.boundaries()
+    seg_max = max(b - a for a, b in itertools.pairwise(bounds))
+    cap = chunk_logs + seg_max // log_every + 3
+    n = x0.shape[0]
+    t_acc, x_acc = np.empty(cap), np.empty((cap, n))
+    held_acc = np.empty((cap, 6))
+    ch_acc: dict[str, np.ndarray] = {}
+    x = work[0]
+    x[:] = x0
+    status, n_log, t_stop, bad, substeps = OK, 0, driver.t0, -1, 0
+    n_acc, pending = 0, False
+    every = max(1, len(bounds) // 100)
+
+    def record(a: int, b: int) -> None:
+        held_acc[a:b] = driver.held
+        for name, value in driver.channels.items():
+            if name not in ch_acc:
+                ch_acc[name] = np.full((cap, *value.shape), np.nan)
+            ch_acc[name][a:b] = value
+
+    def emit(upto: int) -> None:
+        if upto:
+            flush(
+                t_acc[:upto],
+                x_acc[:upto],
+                held_acc[:upto],
+                {k: v[:upto] for k, v in ch_acc.items()},
+                status,
+            )
+
+    if driver.failure is not None:  # the controller failed at t0: the start alone
+        t_acc[0], x_acc[0] = driver.t0, x0
+        record(0, 1)
+        emit(1)
+        return status, 1, driver.t0, bad, 0
+    for i, b in enumerate(bounds[:-1]):
+        if b > 0:
+            # the measurement was taken at the end of the last segment; then what is due
+            # takes effect, then the controller's new command is held (or queued)
+            changed = driver.apply_due(b)
+            if driver.is_sample(b):
+                if not driver.update(b):
+                    break
+                changed = changed or driver.d == 0
+            if changed:
+                hist[2, 0, 0] = 0.0  # the chain inputs jump: no extrapolation across
+        if pending:  # the point logged at b takes the command in effect from b on
+            record(n_acc - 1, n_acc)
+            pending = False
+        if n_acc >= chunk_logs:
+            emit(n_acc)
+            n_acc = 0
+        end = bounds[i + 1]
+        status, n_new, t_stop, bad, sub = run_segment(
+            x, b, end, t_acc[n_acc:], x_acc[n_acc:], driver.is_sample(end), driver.buf
+        )
+        substeps += sub
+        if n_new:
+            record(n_acc, n_acc + n_new)
+            if end < driver.n_steps and t_acc[n_acc + n_new - 1] == driver.t0 + end * driver.dt:
+                pending = True
+        n_acc += n_new
+        n_log += n_new
+        if status != OK:
+            break
+        if progress is not None and (i % every == 0 or end == driver.n_steps):
+            progress(t_stop, t_end)
+    emit(n_acc)
+    return status, n_log, t_stop, bad, substeps
