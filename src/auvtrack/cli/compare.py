@@ -11,6 +11,7 @@ from typing import Any
 from rich.markup import escape
 from rich.table import Table
 
+from auvtrack.errors import ConfigError
 from auvtrack.experiments.compare import ComparisonRow, compare, rows_as_records
 
 
@@ -47,7 +48,7 @@ def comparison_table(rows: Sequence[ComparisonRow], title: str) -> Table:
 
 def run_comparison(
     vehicle_name: str,
-    mission_name: str,
+    mission_name: str | None,
     output: Path,
     *,
     contenders: Sequence[str] | None,
@@ -55,22 +56,46 @@ def run_comparison(
     dt: float,
     seed: int,
     progress: Callable[[str], None] | None = None,
+    scenarios: Sequence[str] = (),
 ) -> tuple[Table, list[Path], dict[str, Any]]:
-    """Run the comparison and write compare.json and compare.png into ``output``."""
+    """Run the comparison and write compare.json and compare.png into ``output``;
+    ``scenarios``: scenario files whose controllers join the contenders (each under its
+    scenario's name, built for this vehicle)."""
     from auvtrack.dynamics.vehicle import load_vehicle
+    from auvtrack.experiments.scenario import build_controller, check_payload, load_scenario
     from auvtrack.guidance import load_mission
     from auvtrack.plots.compare import save_comparison_figure
     from auvtrack.sim.actuation import ActuatorSetup
     from auvtrack.sim.integrators import RK4
 
     vehicle = load_vehicle(vehicle_name)
-    mission = load_mission(mission_name)
+    # the vehicle's own mission unless one is named (as a scenario does)
+    mission = load_mission(mission_name or vehicle.spec.defaults.mission or "sampling")
+    check_payload(vehicle, mission)
+    extra: dict[str, tuple[str, Any]] = {}
+    for file in scenarios:
+        spec, _ = load_scenario(file)
+        ctrl = build_controller(spec.controller, vehicle)
+        extra[spec.name] = (spec.description or spec.name, ctrl)
     act = None
+    integ: Any = RK4(dt=dt)
     if actuators == "allocated":
         act = ActuatorSetup.build(vehicle)
     elif actuators == "static":
         act = ActuatorSetup.build(vehicle, static=True)
-    integ = RK4(dt=dt)
+    elif actuators == "full":
+        from auvtrack.actuators.motor import load_thruster_model
+        from auvtrack.sim.integrators import ExponentialRK4
+
+        model = vehicle.spec.defaults.thruster_model
+        if model is None:
+            raise ConfigError(
+                f"vehicle '{vehicle.name}' names no thruster model (defaults.thruster_model)",
+                key="--actuators",
+                value=actuators,
+            )
+        act = ActuatorSetup.build(vehicle, full=load_thruster_model(model))
+        integ = ExponentialRK4(dt=dt)
     rows, results = compare(
         vehicle,
         mission,
@@ -79,6 +104,7 @@ def run_comparison(
         actuators=act,
         integrator=integ,
         seed=seed,
+        extra=extra,
     )
     output.mkdir(parents=True, exist_ok=True)
     first = next(iter(results.values()))
@@ -95,5 +121,8 @@ def run_comparison(
     table_path.write_text(json.dumps(info, indent=2, default=str))
     events = [(float(e.time), e.kind) for e in mission.events]
     fig_path = save_comparison_figure(results, output / "compare.png", events)
-    title = f"{vehicle.name} on mission {mission.name} ({actuators} actuators, RK4 {dt:g} s)"
+    title = (
+        f"{vehicle.name} on mission {mission.name} ({actuators} actuators, {integ.name} "
+        f"{dt:g} s)"
+    )
     return comparison_table(rows, title), [table_path, fig_path], info

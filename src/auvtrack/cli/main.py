@@ -172,33 +172,41 @@ def _write_run(result: Any, output: Path, command: str, seed: int) -> Path:
 @app.command()
 def track(
     vehicle: Annotated[str, typer.Argument(help="shipped vehicle name or .toml path")] = "rexrov",
-    mission: Annotated[str, typer.Option(help="shipped mission name or .toml path")] = ("sampling"),
+    mission: Annotated[
+        str | None,
+        typer.Option(help="shipped mission name or .toml path (default: the vehicle's own)"),
+    ] = None,
     dt: Annotated[float, typer.Option(help="RK4 step [s]")] = 0.005,
     seed: Annotated[int, typer.Option(help="seed of every random input")] = 0,
     output: Annotated[Path, typer.Option("-o", "--output", help="output directory")] = Path(
         "runs/track"
     ),
 ) -> None:
-    """Quick closed-loop check: the paper's speed-gradient law with its Section 7 gains,
-    all controller matrices zero at the start, ideal actuators; prints the tracking errors
-    around each event. `auvtrack run` is the full case study from a scenario file."""
+    """Quick closed-loop check: the paper's speed-gradient law with the vehicle's gains (for
+    the RexROV the paper's Section 7 gains), all controller matrices zero at the start,
+    ideal actuators; prints the tracking errors around each event. `auvtrack run` is the
+    full case study from a scenario file."""
     from auvtrack.control.speed_gradient import SpeedGradient
     from auvtrack.dynamics.vehicle import load_vehicle
+    from auvtrack.experiments.scenario import check_payload, vehicle_gains
     from auvtrack.guidance import load_mission
     from auvtrack.sim.engine import simulate as run_sim
     from auvtrack.sim.integrators import RK4
 
     try:
         v = load_vehicle(vehicle)
-        m = load_mission(mission)
-        result = run_sim(v, m, SpeedGradient(), integrator=RK4(dt=dt), seed=seed)
+        m = load_mission(mission or v.spec.defaults.mission or "sampling")
+        check_payload(v, m)
+        gains = vehicle_gains(v)
+        result = run_sim(v, m, SpeedGradient(gains), integrator=RK4(dt=dt), seed=seed)
     except ConfigError as exc:
         _fail(exc)
         return
     _write_run(result, output, "track", seed)
     e = result["eta_err"]
     t = result.time
-    table = Table(title=f"{v.name} on mission {m.name}: speed-gradient law, paper gains")
+    source = v.spec.defaults.gains or "similar"
+    table = Table(title=f"{v.name} on mission {m.name}: speed-gradient law, gains '{source}'")
     for col in ("window", "max |position error| [m]", "max |attitude error| [deg]"):
         table.add_column(escape(col))
     windows = [("whole mission", t[0], t[-1])]
@@ -322,13 +330,28 @@ def compile_cmd(
 @app.command("compare")
 def compare_cmd(
     vehicle: Annotated[str, typer.Argument(help="shipped vehicle name or .toml path")] = "rexrov",
-    mission: Annotated[str, typer.Option(help="shipped mission name or .toml path")] = "sampling",
+    mission: Annotated[
+        str | None,
+        typer.Option(help="shipped mission name or .toml path (default: the vehicle's own)"),
+    ] = None,
     controllers: Annotated[
         str | None, typer.Option(help="comma-separated subset of the contenders (default all)")
     ] = None,
     actuators: Annotated[
-        str, typer.Option(help="ideal | allocated (scaling saturation) | static")
+        str,
+        typer.Option(
+            help="ideal | allocated (scaling saturation) | static | full (the vehicle's "
+            "thruster model with the paper's observer; exponential RK4)"
+        ),
     ] = "allocated",
+    controller: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--controller",
+            help="a scenario file whose controller joins the contenders (e.g. a plain-Python "
+            "one); repeatable",
+        ),
+    ] = None,
     dt: Annotated[float, typer.Option(help="RK4 step [s]")] = 0.005,
     seed: Annotated[int, typer.Option(help="seed of every random input")] = 0,
     output: Annotated[Path, typer.Option("-o", "--output", help="output directory")] = Path(
@@ -341,8 +364,12 @@ def compare_cmd(
     thrust work; write compare.json and compare.png."""
     from auvtrack.cli.compare import run_comparison
 
-    if actuators not in ("ideal", "allocated", "static"):
-        _fail(ConfigError("allowed: ideal, allocated, static", key="--actuators", value=actuators))
+    if actuators not in ("ideal", "allocated", "static", "full"):
+        _fail(
+            ConfigError(
+                "allowed: ideal, allocated, static, full", key="--actuators", value=actuators
+            )
+        )
     names = None if controllers is None else [c.strip() for c in controllers.split(",") if c]
     try:
         with console.status("running") as status:
@@ -355,6 +382,7 @@ def compare_cmd(
                 dt=dt,
                 seed=seed,
                 progress=lambda n: status.update(f"running {n}"),
+                scenarios=controller or [],
             )
     except ConfigError as exc:
         _fail(exc)

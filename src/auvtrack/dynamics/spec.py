@@ -256,6 +256,28 @@ class Thrusters(Frozen):
         return np.array(cols).T
 
 
+class VehicleDefaults(Frozen):
+    """What a scenario uses for this vehicle unless it says otherwise (docs/scenarios.md).
+
+    Attributes
+    ----------
+    thruster_model : str, optional
+        The thruster model (shipped name or path) of its full thruster dynamics; its
+        ``max_thrust`` must equal ``thrusters.max_thrust`` of the vehicle. None: the
+        vehicle has no thruster model, and a scenario with full thrusters must name one.
+    gains : str, optional
+        The speed-gradient gains preset (shipped name or path) tuned for this vehicle.
+        None: ``"similar"``, the paper's gains scaled to this vehicle by
+        :func:`auvtrack.control.presets.similar_gains`.
+    mission : str, optional
+        The mission (shipped name or path) designed for this vehicle. None: ``sampling``.
+    """
+
+    thruster_model: str | None = Field(default=None, min_length=1)
+    gains: str | None = Field(default=None, min_length=1)
+    mission: str | None = Field(default=None, min_length=1)
+
+
 class VehicleSpec(Frozen):
     """A whole vehicle file."""
 
@@ -268,6 +290,7 @@ class VehicleSpec(Frozen):
     added_mass: AddedMass
     damping: Damping
     thrusters: Thrusters | None = None
+    defaults: VehicleDefaults = VehicleDefaults()
 
     @model_validator(mode="after")
     def _total_mass_spd(self) -> VehicleSpec:

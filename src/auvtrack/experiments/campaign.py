@@ -65,9 +65,11 @@ from pydantic import Field, field_validator, model_validator
 
 from auvtrack.errors import ConfigError
 from auvtrack.experiments.scenario import (
+    SIMILAR,
     ScenarioSpec,
     apply_overrides,
     parse_override,
+    read_scenario_file,
     run_scenario,
 )
 from auvtrack.io.config import (
@@ -754,12 +756,11 @@ def data_files(sc: ScenarioSpec) -> dict[str, str]:
     that editing a mission or vehicle file is not mistaken for the same campaign on
     resume."""
     named = [("vehicles", "vehicle", sc.vehicle), ("missions", "mission", sc.mission)]
-    if sc.actuators.mode == "full":
-        named.append(
-            ("thrusters", "actuators.full.thruster_model", sc.actuators.full.thruster_model)
-        )
+    model = sc.actuators.full.thruster_model
+    if sc.actuators.mode == "full" and model is not None:  # None: build says what is missing
+        named.append(("thrusters", "actuators.full.thruster_model", model))
     gains = getattr(sc.controller, "gains", None)
-    if isinstance(gains, str):
+    if isinstance(gains, str) and gains != SIMILAR:  # "similar" is computed, not a file
         named.append(("controllers", "controller.gains", gains))
     out = {}
     for folder, key, name in named:
@@ -783,7 +784,9 @@ def plan_campaign(spec: CampaignSpec, file: str | None = None) -> CampaignPlan:
     """
     base_path = resolve_file(spec.scenario, "scenarios", "scenario")
     try:
-        base_data = read_toml(base_path)
+        # as a scenario reads it: name from the stem, a Python controller's file relative
+        # to the scenario's (absolute here: workers elsewhere import the same file)
+        base_data = read_scenario_file(base_path)
     except ConfigError as exc:
         raise ConfigError(
             f"base scenario: {exc}", file=file, key="scenario", value=spec.scenario

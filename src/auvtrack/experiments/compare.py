@@ -1,14 +1,15 @@
 """Controllers side by side on one plant and mission (issue 4: "baselines to beat").
 
 Every contender runs on the same vehicle, mission (with its events), actuators, integrator
-and seed; each is tuned to the paper's closed-loop bandwidth as documented in
-docs/controller.md ("Baselines"):
+and seed; each is tuned from the vehicle's own gains (the preset its file names: for the
+RexROV the paper's Section 7 gains; :func:`auvtrack.experiments.scenario.vehicle_gains`) to
+the same closed-loop bandwidth, as documented in docs/controller.md ("Baselines"):
 
 ==================  ======================================================================
 name                controller
 ==================  ======================================================================
-adaptive            the paper's law (eqs. (9)-(12)) with its Section 7 gains, U(0) = 0
-adaptive-fast       the same law with every Gamma_k 100 x the paper's
+adaptive            the paper's law (eqs. (9)-(12)) with the vehicle's gains, U(0) = 0
+adaptive-fast       the same law with every Gamma_k 100 x the vehicle's
 no-adaptation       the same law with adaptation off (U = 0 throughout)
 computed-torque     law (11) with U_k frozen at the nominal U_k* (exact constant model)
 computed-torque-30  the same with every nominal matrix 30 % low (a model error)
@@ -30,7 +31,7 @@ import numpy as np
 
 from auvtrack.control.computed_torque import ComputedTorque
 from auvtrack.control.pid import PID, matched_pid_gains
-from auvtrack.control.speed_gradient import SpeedGradient, paper_gains
+from auvtrack.control.speed_gradient import SpeedGradient
 from auvtrack.dynamics.vehicle import Vehicle
 from auvtrack.errors import ConfigError
 from auvtrack.experiments.metrics import (
@@ -39,6 +40,7 @@ from auvtrack.experiments.metrics import (
     rms,
     window_peak,
 )
+from auvtrack.experiments.scenario import vehicle_gains
 from auvtrack.sim.result import SimulationResult
 
 #: Band the position error must return to, and stay in, for a pickup to count as settled [m].
@@ -48,31 +50,34 @@ ControllerFactory = Callable[[Vehicle], Any]
 
 
 def _adaptive(scale: float) -> ControllerFactory:
-    def make(_: Vehicle) -> SpeedGradient:
-        g = paper_gains()
+    def make(vehicle: Vehicle) -> SpeedGradient:
+        g = vehicle_gains(vehicle)
         gamma = [(np.asarray(x, dtype=float) * scale).tolist() for x in g.gamma]
         return SpeedGradient(g.model_copy(update={"gamma": gamma}))
 
     return make
 
 
-def _no_adaptation(_: Vehicle) -> SpeedGradient:
-    return SpeedGradient(paper_gains().model_copy(update={"adapt": [False] * 17}))
+def _no_adaptation(vehicle: Vehicle) -> SpeedGradient:
+    return SpeedGradient(vehicle_gains(vehicle).model_copy(update={"adapt": [False] * 17}))
 
 
 def _pid(vehicle: Vehicle) -> PID:
-    return PID(matched_pid_gains(paper_gains(), vehicle.structure(0.0).M))
+    return PID(matched_pid_gains(vehicle_gains(vehicle), vehicle.structure(0.0).M))
 
 
 #: The contenders of ``auvtrack compare``, in table order.
 CONTENDERS: dict[str, tuple[str, ControllerFactory]] = {
-    "adaptive": ("the paper's law and gains, U(0) = 0", _adaptive(1.0)),
+    "adaptive": ("the paper's law, the vehicle's gains, U(0) = 0", _adaptive(1.0)),
     "adaptive-fast": ("the paper's law, Gamma x 100", _adaptive(100.0)),
     "no-adaptation": ("the paper's law, adaptation off", _no_adaptation),
-    "computed-torque": ("computed torque, exact nominal model", lambda v: ComputedTorque(v)),
+    "computed-torque": (
+        "computed torque, exact nominal model",
+        lambda v: ComputedTorque(v, vehicle_gains(v)),
+    ),
     "computed-torque-30": (
         "computed torque, nominal model 30 % low",
-        lambda v: ComputedTorque(v, model_error=-0.3),
+        lambda v: ComputedTorque(v, vehicle_gains(v), model_error=-0.3),
     ),
     "pid": ("nonlinear PID at the same bandwidth, T_i = 5 s", _pid),
 }
@@ -155,9 +160,12 @@ def compare(
     *,
     contenders: Sequence[str] | None = None,
     progress: Callable[[str], None] | None = None,
+    extra: dict[str, tuple[str, Any]] | None = None,
     **simulate_kw: Any,
 ) -> tuple[list[ComparisonRow], dict[str, SimulationResult]]:
-    """Run each contender on (vehicle, mission) with the same ``simulate`` keywords.
+    """Run each contender on (vehicle, mission) with the same ``simulate`` keywords;
+    ``extra``: more contenders, name -> (description, controller), after them (e.g. a
+    scenario's plain-Python controller).
 
     Returns the rows (in order) and the results by name.
     """
@@ -171,13 +179,21 @@ def compare(
             key="controllers",
             value=unknown,
         )
+    clash = sorted(set(extra or {}) & set(names))
+    if clash:
+        raise ConfigError(
+            "a contender of that name runs already; give the scenario another name",
+            key="name",
+            value=clash,
+        )
     pickups = pickup_times(mission)
     rows, results = [], {}
-    for name in names:
-        desc, factory = CONTENDERS[name]
+    runs = [(n, CONTENDERS[n][0], CONTENDERS[n][1](vehicle)) for n in names]
+    runs += [(n, d, c) for n, (d, c) in (extra or {}).items()]
+    for name, desc, controller in runs:
         if progress is not None:
             progress(name)
-        r = simulate(vehicle, mission, factory(vehicle), **simulate_kw)
+        r = simulate(vehicle, mission, controller, **simulate_kw)
         results[name] = r
         rows.append(row(name, desc, r, pickups))
     return rows, results

@@ -39,23 +39,29 @@ from auvtrack.io.config import (
 
 Vec6 = tuple[float, float, float, float, float, float]
 
+#: The gains "preset" that scales the paper's gains to the scenario's vehicle.
+SIMILAR = "similar"
+
 
 class SpeedGradientController(Frozen):
-    """The paper's law (Section 3). ``gains``: a preset name (``paper``), a gains file, or
-    the gains inline (K_p, K_v, gamma, adapt, leakage)."""
+    """The paper's law (Section 3). ``gains``: a preset name (``paper``), a gains file, the
+    gains inline (K_p, K_v, gamma, adapt, leakage), or ``similar`` (the paper's gains scaled
+    to the vehicle, :func:`auvtrack.control.presets.similar_gains`). Left out: the preset
+    the vehicle file names (``defaults.gains``), else ``similar``."""
 
     kind: Literal["speed_gradient"] = "speed_gradient"
-    gains: str | SpeedGradientGains = "paper"
+    gains: str | SpeedGradientGains = SIMILAR
     gamma_scale: float = Field(default=1.0, gt=0.0, allow_inf_nan=False)
     known_current: bool = False
     known_cable: bool = False
 
 
 class ComputedTorqueController(Frozen):
-    """Computed torque with the vehicle's nominal model (K_p, K_v from ``gains``)."""
+    """Computed torque with the vehicle's nominal model (K_p, K_v from ``gains``, as for
+    the speed-gradient law)."""
 
     kind: Literal["computed_torque"] = "computed_torque"
-    gains: str | SpeedGradientGains = "paper"
+    gains: str | SpeedGradientGains = SIMILAR
     model_error: float = Field(default=0.0, gt=-1.0, allow_inf_nan=False)
     known_current: bool = False
     known_cable: bool = False
@@ -64,20 +70,37 @@ class ComputedTorqueController(Frozen):
 class PIDController(Frozen):
     """The nonlinear PID. ``gains``: PID gains inline, or the name (or file) of a
     speed-gradient preset whose closed-loop bandwidth the PID is matched to
-    (docs/controller.md, "Baselines"; ``"paper"`` by default, so ``--set
-    controller.kind=pid`` gives the matched PID)."""
+    (docs/controller.md, "Baselines"; by default the vehicle's preset, as for the
+    speed-gradient law, so ``--set controller.kind=pid`` gives the matched PID)."""
 
     kind: Literal["pid"] = "pid"
-    gains: str | PIDGains = "paper"
+    gains: str | PIDGains = SIMILAR
     integral_time: float = Field(default=5.0, gt=0.0, allow_inf_nan=False)
     known_current: bool = False
     known_cable: bool = False
 
 
+class PythonControllerSpec(Frozen):
+    """A controller written in plain Python (docs/python-controllers.md): ``object`` names
+    its class as ``"path/to/file.py:ClassName"`` (a relative path is read from the scenario
+    file's folder), constructed with ``parameters`` as keywords, called at ``rate_hz`` [Hz]
+    (required) with its command held and applied ``delay`` [s] after each sample. Running
+    the scenario runs that file's code (docs/scenarios.md, "Trust")."""
+
+    kind: Literal["python"]
+    object: str = Field(min_length=1)
+    rate_hz: float = Field(gt=0.0, allow_inf_nan=False)
+    delay: float = Field(default=0.0, ge=0.0, allow_inf_nan=False)
+    parameters: dict[str, Any] = Field(default_factory=dict)
+
+
 ControllerSpec = Annotated[
-    SpeedGradientController | ComputedTorqueController | PIDController,
+    SpeedGradientController | ComputedTorqueController | PIDController | PythonControllerSpec,
     Field(discriminator="kind"),
 ]
+
+#: The controller kinds whose gains a vehicle's ``defaults.gains`` provides.
+_GAINED = ("speed_gradient", "computed_torque", "pid")
 
 
 class StaticSpec(Frozen):
@@ -90,10 +113,11 @@ class StaticSpec(Frozen):
 
 class FullSpec(Frozen):
     """Full thruster dynamics (paper Sections 4-6): the thruster model file (shipped name or
-    path, :mod:`auvtrack.actuators.motor`), the observer settings, and whether the set-point
-    uses the true inflow."""
+    path, :mod:`auvtrack.actuators.motor`; left out: the one the vehicle file names,
+    ``defaults.thruster_model``), the observer settings, and whether the set-point uses the
+    true inflow."""
 
-    thruster_model: str = "rexrov-2kn"
+    thruster_model: str | None = Field(default=None, min_length=1)
     observer: ObserverSpec = ObserverSpec()
     inflow_known: bool = True
 
@@ -173,8 +197,27 @@ class OutputSpec(Frozen):
     formats: tuple[Literal["png", "svg"], ...] = ("png", "svg")
 
 
+class ChecksSpec(Frozen):
+    """Limits that refuse a scenario that cannot be physical (docs/scenarios.md, "Checks").
+
+    Attributes
+    ----------
+    max_payload_fraction : float
+        The mass that sample pickups add over a run (the mission's and the scenario's, all
+        together), and any sloshing liquid mass, at most this fraction of the vehicle's
+        dry mass (default 0.25).
+    """
+
+    max_payload_fraction: float = Field(default=0.25, gt=0.0, allow_inf_nan=False)
+
+
 class ScenarioSpec(Frozen):
-    """A whole scenario file."""
+    """A whole scenario file.
+
+    What it leaves out of the mission, the controller's gains and the thruster model is
+    taken from the vehicle file's ``[defaults]`` (:func:`_vehicle_defaults`), so a scenario
+    on another vehicle runs that vehicle as itself.
+    """
 
     name: PathSafeName  # a file without one takes its stem (load_scenario)
     description: str = ""
@@ -189,6 +232,12 @@ class ScenarioSpec(Frozen):
     initial: InitialSpec = InitialSpec()
     integrator: IntegratorSpec = IntegratorSpec()
     output: OutputSpec = OutputSpec()
+    checks: ChecksSpec = ChecksSpec()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _vehicle_defaults(cls, data: Any) -> Any:
+        return _fill_vehicle_defaults(data)
 
     @field_validator("duration")
     @classmethod
@@ -196,6 +245,48 @@ class ScenarioSpec(Frozen):
         if v is not None and not math.isfinite(v):
             raise ValueError("must be finite")
         return v
+
+
+def _fill_vehicle_defaults(data: Any) -> Any:
+    """The scenario data with the keys it leaves out taken from its vehicle file's
+    ``[defaults]``: ``mission``, ``controller.gains`` (a speed-gradient ``controller`` table
+    is filled in first when there is none, or it has no ``kind``) and, for full thrusters,
+    ``actuators.full.thruster_model``. A path among the defaults is relative to the vehicle
+    file. Data whose vehicle cannot be loaded is returned as it is: the vehicle's own error
+    comes when the scenario is built."""
+    if not isinstance(data, dict):
+        return data
+    from auvtrack.dynamics.vehicle import load_vehicle_spec
+
+    vehicle = data.get("vehicle", "rexrov")
+    try:
+        vspec, vfile = load_vehicle_spec(vehicle)
+    except (ConfigError, OSError, TypeError):
+        return data
+    d = vspec.defaults
+
+    def located(value: str) -> str:
+        p = Path(value)
+        if p.suffix == ".toml" and not p.is_absolute():
+            return str(Path(vfile).parent / p)
+        return value
+
+    out = dict(data)
+    if "mission" not in out and d.mission is not None:
+        out["mission"] = located(d.mission)
+    ctrl = out.get("controller", {})
+    if isinstance(ctrl, dict):
+        ctrl = {"kind": "speed_gradient", **ctrl}
+        if "gains" not in ctrl and ctrl["kind"] in _GAINED:
+            ctrl["gains"] = SIMILAR if d.gains is None else located(d.gains)
+        out["controller"] = ctrl
+    act = out.get("actuators")
+    if d.thruster_model is not None and isinstance(act, dict) and act.get("mode") == "full":
+        full = act.get("full", {})
+        if isinstance(full, dict) and "thruster_model" not in full:
+            model = located(d.thruster_model)
+            out["actuators"] = {**act, "full": {**full, "thruster_model": model}}
+    return out
 
 
 def shipped_scenarios() -> dict[str, Path]:
@@ -253,15 +344,31 @@ def load_scenario(
     becomes the run directory's name).
     """
     path = resolve_file(name_or_path, "scenarios", "scenario")
-    data = read_toml(path)
-    data.setdefault("name", path.stem)
-    data = apply_overrides(data, overrides or [])
+    data = apply_overrides(read_scenario_file(path), overrides or [])
     return validate(ScenarioSpec, data, file=path), str(path)
 
 
-def _sg_gains(ref: str | SpeedGradientGains, key: str) -> SpeedGradientGains:
+def read_scenario_file(path: Path) -> dict[str, Any]:
+    """A scenario file's data as a scenario reads it: ``name`` defaults to the file's stem,
+    and a Python controller's ``object`` path is relative to the file's folder (made
+    absolute here, so that campaign workers elsewhere read the same file)."""
+    data = read_toml(path)
+    data.setdefault("name", path.stem)
+    ctrl = data.get("controller")
+    if isinstance(ctrl, dict) and isinstance(ctrl.get("object"), str):
+        file_part, sep, cls = ctrl["object"].rpartition(":")
+        if sep and file_part and not Path(file_part).is_absolute():
+            ctrl["object"] = f"{(Path(path).parent / file_part).resolve()}:{cls}"
+    return data
+
+
+def _sg_gains(ref: str | SpeedGradientGains, key: str, vehicle: Any) -> SpeedGradientGains:
     if isinstance(ref, SpeedGradientGains):
         return ref
+    if ref == SIMILAR:
+        from auvtrack.control.presets import similar_gains
+
+        return similar_gains(vehicle)
     if ref == "paper":
         from auvtrack.control.speed_gradient import paper_gains
 
@@ -276,11 +383,77 @@ def _sg_gains(ref: str | SpeedGradientGains, key: str) -> SpeedGradientGains:
         raise ConfigError(exc.problem, file=exc.file, key=exc.key or key, value=ref) from exc
 
 
+def _speed_gradient(c: Any, vehicle: Any) -> Any:
+    from auvtrack.control.speed_gradient import SpeedGradient
+
+    g = _sg_gains(c.gains, "controller.gains", vehicle)
+    if c.gamma_scale != 1.0:
+        g = g.model_copy(
+            update={"gamma": [(np.asarray(x, float) * c.gamma_scale).tolist() for x in g.gamma]}
+        )
+    return SpeedGradient(g, known_current=c.known_current, known_cable=c.known_cable)
+
+
+def _computed_torque(c: Any, vehicle: Any) -> Any:
+    from auvtrack.control.computed_torque import ComputedTorque
+
+    return ComputedTorque(
+        vehicle,
+        _sg_gains(c.gains, "controller.gains", vehicle),
+        model_error=c.model_error,
+        known_current=c.known_current,
+        known_cable=c.known_cable,
+    )
+
+
+def _pid(c: Any, vehicle: Any) -> Any:
+    from auvtrack.control.pid import PID, matched_pid_gains
+
+    if isinstance(c.gains, PIDGains):
+        pid_gains = c.gains
+    else:
+        pid_gains = matched_pid_gains(
+            _sg_gains(c.gains, "controller.gains", vehicle),
+            vehicle.structure(0.0).M,
+            integral_time=c.integral_time,
+        )
+    return PID(pid_gains, known_current=c.known_current, known_cable=c.known_cable)
+
+
+def _python(c: Any, vehicle: Any) -> Any:
+    from auvtrack.control.base import PythonController, load_controller_class
+
+    cls = load_controller_class(c.object)
+    try:
+        obj = cls(**c.parameters)
+    except Exception as exc:
+        raise ConfigError(
+            f"{c.object} could not be constructed with these parameters: "
+            f"{type(exc).__name__}: {exc}",
+            key="controller.parameters",
+            value=c.parameters,
+        ) from None
+    return PythonController(obj, rate_hz=c.rate_hz, delay=c.delay, source=c.object)
+
+
+#: The registry: a scenario's ``controller.kind`` -> the factory that builds its controller
+#: from the validated table and the vehicle. A new kind is a model in :data:`ControllerSpec`
+#: and an entry here.
+CONTROLLER_FACTORIES: dict[str, Any] = {
+    "speed_gradient": _speed_gradient,
+    "computed_torque": _computed_torque,
+    "pid": _pid,
+    "python": _python,
+}
+
+
+def build_controller(c: Any, vehicle: Any) -> Any:
+    """The controller a scenario's ``controller`` table describes, for ``vehicle``."""
+    return CONTROLLER_FACTORIES[c.kind](c, vehicle)
+
+
 def build(spec: ScenarioSpec) -> dict[str, Any]:
     """Vehicle, mission, controller and the keywords of :func:`auvtrack.simulate`."""
-    from auvtrack.control.computed_torque import ComputedTorque
-    from auvtrack.control.pid import PID, matched_pid_gains
-    from auvtrack.control.speed_gradient import SpeedGradient
     from auvtrack.dynamics.vehicle import load_vehicle
     from auvtrack.guidance.mission import load_mission
     from auvtrack.sim.actuation import ActuatorSetup
@@ -297,33 +470,8 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
     if spec.variations:
         vehicle = vehicle.with_variations(*spec.variations)
     mission = load_mission(spec.mission)
-    c = spec.controller
-    controller: Any
-    if isinstance(c, SpeedGradientController):
-        g = _sg_gains(c.gains, "controller.gains")
-        if c.gamma_scale != 1.0:
-            g = g.model_copy(
-                update={"gamma": [(np.asarray(x, float) * c.gamma_scale).tolist() for x in g.gamma]}
-            )
-        controller = SpeedGradient(g, known_current=c.known_current, known_cable=c.known_cable)
-    elif isinstance(c, ComputedTorqueController):
-        controller = ComputedTorque(
-            vehicle,
-            _sg_gains(c.gains, "controller.gains"),
-            model_error=c.model_error,
-            known_current=c.known_current,
-            known_cable=c.known_cable,
-        )
-    else:
-        if isinstance(c.gains, PIDGains):
-            pid_gains = c.gains
-        else:
-            pid_gains = matched_pid_gains(
-                _sg_gains(c.gains, "controller.gains"),
-                vehicle.structure(0.0).M,
-                integral_time=c.integral_time,
-            )
-        controller = PID(pid_gains, known_current=c.known_current, known_cable=c.known_cable)
+    check_payload(vehicle, mission, spec.variations, spec.checks.max_payload_fraction)
+    controller = build_controller(spec.controller, vehicle)
     a = spec.actuators
     actuators = None
     i = spec.integrator
@@ -337,6 +485,13 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
                 " with dt <= 2.5e-4)",
                 key="integrator.kind",
                 value=i.kind,
+            )
+        if a.full.thruster_model is None:
+            raise ConfigError(
+                f"vehicle '{vehicle.name}' names no thruster model (defaults.thruster_model in "
+                "its file): give one whose max_thrust is the vehicle's "
+                f"{_vehicle_limit(vehicle)}, or use actuators.mode = 'static' or 'allocated'",
+                key="actuators.full.thruster_model",
             )
         model = load_thruster_model(a.full.thruster_model)
         actuators = ActuatorSetup.build(
@@ -397,6 +552,86 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
             "scenario": _record(spec, controller, mission),
         },
     }
+
+
+def _vehicle_limit(vehicle: Any) -> str:
+    thr = vehicle.spec.thrusters
+    limit = None if thr is None else thr.max_thrust
+    return "thrust limit (none stated)" if limit is None else f"{limit:g} N"
+
+
+def vehicle_gains(vehicle: Any) -> SpeedGradientGains:
+    """The speed-gradient gains tuned for ``vehicle``: the preset its file names
+    (``defaults.gains``), else the paper's gains scaled to it (``similar``)."""
+    return _sg_gains(vehicle.spec.defaults.gains or SIMILAR, "defaults.gains", vehicle)
+
+
+def check_payload(
+    vehicle: Any,
+    mission: Any,
+    variations: tuple[Any, ...] = (),
+    max_fraction: float = ChecksSpec().max_payload_fraction,
+) -> None:
+    """Refuse payloads the vehicle cannot carry: the sample pickups of the mission and of the
+    scenario's ``variations`` together, and each sloshing liquid mass, at most
+    ``max_fraction`` (``checks.max_payload_fraction``) of the vehicle's dry mass.
+
+    Raises
+    ------
+    ConfigError
+        Naming the mission file (or the scenario key) of the largest offending mass.
+    """
+    from auvtrack.dynamics.variations import SamplePickup, Sloshing
+
+    dry = float(vehicle.spec.rigid_body.mass)
+    frac = max_fraction
+    allowed = frac * dry
+    mfile = getattr(mission, "source_file", None)
+    # (mass, file, key) of every pickup and every sloshing mass
+    pickups: list[tuple[float, str | None, str]] = []
+    slosh: list[tuple[float, str | None, str]] = []
+    for i, e in enumerate(getattr(getattr(mission, "spec", None), "events", ())):
+        if e.kind == "sample":
+            pickups.append((float(e.mass), mfile, f"events[{i}].mass"))
+        elif e.kind == "slosh":
+            slosh.append((float(e.mass), mfile, f"events[{i}].mass"))
+    for i, v in enumerate(variations):
+        if isinstance(v, SamplePickup):
+            pickups.append((float(v.mass), None, f"variations[{i}].mass"))
+        elif isinstance(v, Sloshing):
+            slosh.append((float(v.mass), None, f"variations[{i}].mass"))
+    designed = getattr(getattr(mission, "spec", None), "vehicle", None)
+    hint = (
+        f"; mission '{mission.name}' was designed for vehicle '{designed}' (its 'vehicle' key)"
+        if designed is not None and designed != vehicle.name
+        else ""
+    )
+    advice = (
+        f"{hint}; use a mission scaled to this vehicle (scenario key 'mission'; the vehicle's "
+        f"own: {vehicle.spec.defaults.mission or 'none named'}) or raise "
+        "checks.max_payload_fraction"
+    )
+    total = sum(m for m, _, _ in pickups)
+    if total > allowed:
+        m, file, key = max(pickups)
+        raise ConfigError(
+            f"the sample pickups add {total:g} kg to vehicle '{vehicle.name}' of {dry:g} kg dry "
+            f"mass ({100 * total / dry:.3g} %), more than the {100 * frac:g} % allowed by "
+            f"checks.max_payload_fraction{advice}",
+            file=file,
+            key=key,
+            value=m,
+        )
+    for m, file, key in slosh:
+        if m > allowed:
+            raise ConfigError(
+                f"a sloshing liquid mass of {m:g} kg aboard vehicle '{vehicle.name}' of {dry:g} "
+                f"kg dry mass ({100 * m / dry:.3g} %) is more than the {100 * frac:g} % allowed "
+                f"by checks.max_payload_fraction{advice}",
+                file=file,
+                key=key,
+                value=m,
+            )
 
 
 def _record(spec: ScenarioSpec, controller: Any, mission: Any) -> dict[str, Any]:

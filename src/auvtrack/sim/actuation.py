@@ -103,6 +103,23 @@ class ActuatorSetup:
         if full is not None:
             if thr is not None:
                 raise ConfigError("give either static or full thrusters", key="static")
+            v_max = vehicle.spec.thrusters.max_thrust
+            if v_max is not None and abs(full.max_thrust - v_max) > 1e-9 * v_max:
+                # the chain would deliver other thrusts than the vehicle's own thrusters (a
+                # 2 kN chain on a 35 N vehicle overshoots its limit in every transient)
+                raise ConfigError(
+                    f"thruster model '{full.name}' has max_thrust {full.max_thrust:g} N, but "
+                    f"vehicle '{vehicle.name}' states {v_max:g} N per thruster "
+                    "(thrusters.max_thrust of its file): give the vehicle's own thruster model"
+                    + (
+                        f" ('{vehicle.spec.defaults.thruster_model}')"
+                        if vehicle.spec.defaults.thruster_model
+                        else ""
+                    )
+                    + " or one with the same limit",
+                    key="thruster_model",
+                    value=full.name,
+                )
             f_max = alloc.f_max
             if np.any(f_max > full.max_thrust * (1.0 + 1e-9)):
                 raise ConfigError(
