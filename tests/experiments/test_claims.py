@@ -10,7 +10,9 @@ import pytest
 from auvtrack.experiments import measure_run, paper_claims, run_events
 from auvtrack.experiments.claims import (
     HOLDS,
+    LAW_CLAIMS,
     NO_THRESHOLD,
+    NOT_APPLICABLE,
     NOT_HOLD,
     NOT_MEASURED,
     PAPER_GAINS,
@@ -79,3 +81,27 @@ def test_a_rise_of_v_while_sloshing_is_reported_apart() -> None:
     assert c["v_decreases"].verdict == HOLDS
     assert "sloshing" in c["v_decreases"].measured
     assert "1 of" in c["v_decreases"].measured.split("sloshing")[1]
+
+
+@pytest.mark.parametrize(
+    ("controller", "name"),
+    [
+        ({"kind": "python", "object": "/x/mine.py:Mine", "rate_hz": 50.0}, "mine.py:Mine"),
+        ({"kind": "pid", "gains": "paper"}, "'pid'"),
+    ],
+)
+def test_claims_about_the_adaptive_law_are_not_applicable_to_another_controller(
+    controller: dict[str, object], name: str
+) -> None:
+    """The same synthetic run, recorded as another controller's: the law's claims (U(0),
+    gains, V and Q) are not applicable; those on the plant, thrusters and observer stay."""
+    ds = synthetic_dataset()
+    sc = json.loads(ds.attrs["scenario"])
+    own = {c.key: c for c in paper_claims(measure_run(ds, run_events(ds), sc), sc)}
+    sc["controller"] = controller
+    other = {c.key: c for c in paper_claims(measure_run(ds, run_events(ds), sc), sc)}
+    for key in LAW_CLAIMS:
+        assert own[key].verdict != NOT_APPLICABLE
+        assert other[key].verdict == NOT_APPLICABLE and name in other[key].measured
+    for key in set(own) - set(LAW_CLAIMS):
+        assert other[key] == own[key]

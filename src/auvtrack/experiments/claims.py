@@ -3,8 +3,9 @@
 Each :class:`Claim` quotes a statement of the paper, names where it is made, and carries
 the number measured on the run (from :class:`~auvtrack.experiments.runs.RunMeasurements`)
 with a verdict: ``holds``, ``does not hold``, ``no threshold stated`` (the paper's words
-are qualitative: the number is given for the reader to judge) or ``not measured in this
-run`` (the channel the claim needs is not in the result).
+are qualitative: the number is given for the reader to judge), ``not measured in this
+run`` (the channel the claim needs is not in the result) or ``not applicable`` (a claim
+about the paper's adaptive law, on a run of another controller).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from auvtrack.experiments.runs import RunMeasurements
 
 __all__ = [
     "HOLDS",
+    "NOT_APPLICABLE",
     "NOT_HOLD",
     "NOT_MEASURED",
     "NO_THRESHOLD",
@@ -31,6 +33,11 @@ HOLDS = "holds"
 NOT_HOLD = "does not hold"
 NO_THRESHOLD = "no threshold stated"
 NOT_MEASURED = "not measured in this run"
+NOT_APPLICABLE = "not applicable"
+
+#: The claims that are about the paper's adaptive law itself (not about the plant, the
+#: thrusters or the observer): not applicable to a run of another controller.
+LAW_CLAIMS = ("unknown_start", "gains", "v_decreases", "q_decreases")
 
 #: The case-study tuning of the paper, Section 7 (K_p, K_v diagonals; Gamma_k = gamma_k I).
 PAPER_GAINS: dict[str, tuple[float, ...]] = {
@@ -58,7 +65,8 @@ class Claim:
     measured : str
         The number(s) measured on this run, with units, or why nothing was measured.
     verdict : str
-        One of :data:`HOLDS`, :data:`NOT_HOLD`, :data:`NO_THRESHOLD`, :data:`NOT_MEASURED`.
+        One of :data:`HOLDS`, :data:`NOT_HOLD`, :data:`NO_THRESHOLD`, :data:`NOT_MEASURED`,
+        :data:`NOT_APPLICABLE`.
     value : float or None
         The headline number (unit stated in ``measured``).
     """
@@ -263,4 +271,17 @@ def paper_claims(m: RunMeasurements, scenario: dict[str, Any] | None = None) -> 
             m.q_segments,
         )
     )
+    ctrl = sc.get("controller")
+    kind = ctrl.get("kind") if isinstance(ctrl, dict) else None
+    if isinstance(ctrl, dict) and kind is not None and kind != "speed_gradient":
+        what = ctrl.get("object") if kind == "python" else None
+        why = (
+            f"{NOT_APPLICABLE}: the run's controller is '{kind}'"
+            + (f" ({what})" if what else "")
+            + ", not the paper's adaptive law"
+        )
+        out = [
+            Claim(c.key, c.statement, c.source, why, NOT_APPLICABLE) if c.key in LAW_CLAIMS else c
+            for c in out
+        ]
     return out
