@@ -1,0 +1,187 @@
+"""A controller written in plain Python, in a file next to its scenario, through
+``auvtrack run``, ``auvtrack compare`` and a campaign (issue 18, item 4): the shipped
+example (examples/sliding_mode.py) and controllers written here."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+import auvtrack
+from auvtrack.cli.main import app
+from auvtrack.control.base import PythonController, load_controller_class
+from auvtrack.errors import ConfigError
+from auvtrack.experiments.campaign import read_results, run_campaign
+from auvtrack.experiments.scenario import build, load_scenario, run_scenario
+from auvtrack.sim.integrators import RK4
+from auvtrack.sim.result import load_result
+from tests.experiments._campaign import stable
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE = ROOT / "examples" / "sliding-mode.toml"
+ENV = {"COLUMNS": "250", "NO_COLOR": "1"}
+SHORT = ["duration=4", 'actuators={ mode = "static" }', 'integrator={ kind = "rk4", dt = 0.01 }']
+
+
+def test_the_example_runs_through_auvtrack_run_with_its_claims_marked(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    res = CliRunner().invoke(
+        app, ["run", str(EXAMPLE), "--set", "duration=4", "-o", str(out)], env=ENV
+    )
+    assert res.exit_code == 0, res.output
+    manifest = json.loads((out / "manifest.json").read_text())
+    ctrl = manifest["scenario"]["controller"]
+    assert ctrl["kind"] == "python" and ctrl["rate_hz"] == 100.0
+    # the file is named as the scenario resolved it: next to the scenario file
+    assert Path(ctrl["object"].rsplit(":", 1)[0]) == ROOT / "examples" / "sliding_mode.py"
+    assert manifest["solver"]["controller_samples"] == 400
+    r = load_result(out / "result.nc")
+    assert r.ok and "ctrl.s" in r.channels
+    # tracking as the design says: the error of the example's own law stays small
+    assert np.linalg.norm(r["eta_err"][:, :3], axis=1).max() < 0.01
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert html.count("not applicable") >= 4  # the adaptive law's claims
+
+
+def test_the_example_is_the_library_call_and_reproducible() -> None:
+    """`auvtrack run`'s scenario path is simulate() with the example's object: same bits,
+    twice (the controller is reset before each run)."""
+    spec, _ = load_scenario(EXAMPLE, SHORT)
+    a, b = run_scenario(spec), run_scenario(spec)
+    cls = load_controller_class(str(ROOT / "examples" / "sliding_mode.py") + ":SlidingMode")
+    parts = build(spec)
+    params = dict(spec.controller.parameters)  # type: ignore[union-attr]
+    direct = auvtrack.simulate(
+        parts["vehicle"], parts["mission"], PythonController(cls(**params), rate_hz=100.0),
+        **{**parts["kwargs"], "integrator": RK4(dt=0.01)},
+    )
+    for name in ("eta_n", "nu_b", "tau_cmd_b", "f_thr", "ctrl.s"):
+        assert np.array_equal(a[name], b[name]) and np.array_equal(a[name], direct[name])
+
+
+def test_a_scenario_reads_its_controller_file_relative_to_itself(tmp_path: Path) -> None:
+    (tmp_path / "ctl").mkdir()
+    (tmp_path / "ctl" / "mine.py").write_text(
+        "import numpy as np\n"
+        "class Mine:\n"
+        "    def __init__(self, gain):\n        self.gain = gain\n"
+        "    def reset(self, setup):\n        pass\n"
+        "    def update(self, t, m):\n"
+        "        return -self.gain * (m.eta_n - m.eta_r_n)\n"
+    )
+    scen = tmp_path / "ctl" / "s.toml"
+    scen.write_text(
+        'name = "mine"\n[controller]\nkind = "python"\nobject = "mine.py:Mine"\n'
+        "rate_hz = 20.0\n[controller.parameters]\ngain = 1000.0\n"
+    )
+    spec, _ = load_scenario(scen, SHORT)
+    assert spec.controller.object.startswith(str(tmp_path.resolve()))  # type: ignore[union-attr]
+    ctrl = build(spec)["controller"]
+    assert ctrl.obj.gain == 1000.0 and ctrl.rate_hz == 20.0
+    # bad parameters, a missing class, a missing rate: each names its key
+    with pytest.raises(ConfigError, match="could not be constructed") as exc:
+        build(load_scenario(scen, ["controller.parameters.other=1"])[0])
+    assert exc.value.key == "controller.parameters"
+    # (on the command line a relative path is the working directory's)
+    with pytest.raises(ConfigError, match="defines no class 'Nope'") as exc:
+        build(load_scenario(scen, [f'controller.object="{tmp_path}/ctl/mine.py:Nope"'])[0])
+    assert exc.value.key == "controller.object"
+    data = scen.read_text().replace("rate_hz = 20.0\n", "")
+    scen.write_text(data)
+    with pytest.raises(ConfigError, match="required key is missing") as exc:
+        load_scenario(scen)
+    assert exc.value.key == "controller.rate_hz"
+
+
+def test_compare_runs_a_python_controller_next_to_the_papers_law(tmp_path: Path) -> None:
+    """`auvtrack compare --controller FILE`: the example joins the contenders, on the same
+    plant, and its row is what a direct run of it gives."""
+    out = tmp_path / "cmp"
+    res = CliRunner().invoke(
+        app,
+        ["compare", "--controller", str(EXAMPLE), "--controllers", "adaptive",
+         "--actuators", "allocated", "--dt", "0.01", "-o", str(out)],
+        env=ENV,
+    )
+    assert res.exit_code == 0, res.output
+    info = json.loads((out / "compare.json").read_text())
+    rows = {r["name"]: r for r in info["rows"]}
+    assert set(rows) == {"adaptive", "sliding-mode"}
+    assert rows["sliding-mode"]["status"] == "completed"
+    spec, _ = load_scenario(
+        EXAMPLE, ['actuators={ mode = "allocated" }', 'integrator={ kind = "rk4", dt = 0.01 }']
+    )
+    direct = run_scenario(spec)
+    peak = float(np.linalg.norm(direct["eta_err"][:, :3], axis=1).max())
+    assert rows["sliding-mode"]["peak_position_m"] == pytest.approx(peak, rel=1e-12)
+
+
+CAMPAIGN = """
+name = "smc-tiny"
+scenario = "{scenario}"
+overrides = [
+  "duration=3",
+  'actuators={{ mode = "static" }}',
+  'integrator={{ kind = "rk4", dt = 0.01 }}',
+  "output.figures=false",
+]
+samples = 2
+seed = 5
+
+[[parameters]]
+name = "mass"
+distribution = "uniform"
+low = 20.0
+high = 80.0
+
+[derived]
+variations = '''[{{ kind = "sample_pickup", time = 1.0, mass = $mass, position = [1.0, 0.0, 0.4] }}]'''
+"""  # noqa: E501 (an inline TOML table is one line)
+
+
+@pytest.mark.slow
+def test_a_campaign_of_a_python_controller_is_the_same_serially_and_on_two_workers(
+    tmp_path: Path,
+) -> None:
+    """The campaign's workers import the controller's file as the scenario names it; the
+    results equal the serial ones."""
+    d = tmp_path / "examples"
+    shutil.copytree(ROOT / "examples", d)
+    file = tmp_path / "c.toml"
+    file.write_text(CAMPAIGN.format(scenario=d / "sliding-mode.toml"))
+    serial = run_campaign(file, tmp_path / "serial", workers=0)
+    parallel = run_campaign(file, tmp_path / "parallel", workers=2)
+    assert serial.complete and parallel.complete and parallel.timings["mode"] != "serial"
+    a, b = read_results(serial.directory), read_results(parallel.directory)
+    assert len(a) == 2 and (a["status"] == "completed").all()
+    pd.testing.assert_frame_equal(stable(a), stable(b))
+
+
+def test_the_tutorial_runs_as_written(tmp_path: Path) -> None:
+    """docs/python-controllers.md's two files, taken from the page as they are, run
+    through `auvtrack run` (cut to 3 s) and keep the vehicle near its path."""
+    text = (ROOT / "docs" / "python-controllers.md").read_text()
+    blocks = re.findall(r"```(?:python|toml)\n(# my-study/(\S+)\n.*?)```", text, re.S)
+    assert sorted(name for _, name in blocks) == ["my-pd.toml", "my_pd.py"]
+    (tmp_path / "my-study").mkdir()
+    for body, name in blocks:
+        (tmp_path / "my-study" / name).write_text(body)
+    out = tmp_path / "run"
+    res = CliRunner().invoke(
+        app,
+        ["run", str(tmp_path / "my-study" / "my-pd.toml"), "--set", "duration=3", "-o", str(out)],
+        env=ENV,
+    )
+    assert res.exit_code == 0, res.output
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["scenario"]["controller"]["delay"] == 0.02
+    assert manifest["solver"]["controller_samples"] == 150
+    r = load_result(out / "result.nc")
+    assert np.linalg.norm(r["eta_err"][:, :3], axis=1).max() < 0.05
