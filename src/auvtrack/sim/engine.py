@@ -69,7 +69,13 @@ from auvtrack.sim.monitors import (
     speed_gradient_channels,
 )
 from auvtrack.sim.result import DIMS, Channel, ResultWriter, SimulationResult
-from auvtrack.sim.sampled import CONTROLLER_FAILED, SampledDriver, drive, segment
+from auvtrack.sim.sampled import (
+    CONTROLLER_FAILED,
+    SampledDriver,
+    drive,
+    entry_point,
+    segment,
+)
 
 Controller = SpeedGradient | PIDController | PythonController
 
@@ -552,6 +558,14 @@ def simulate(
                 work = rk4_workspace(x0.shape[0], 0 if chain is None else chain.n)
                 n_log_seen = [0]
 
+                seg = entry_point(
+                    segment,
+                    (
+                        work[0], t0, dt, 0, 0, n_steps, t_end, breaks, log_every, ctx, t_buf,
+                        x_buf, chain_sub, hist, etd, counts, work, True, driver.buf,
+                    ),
+                )
+
                 def run_segment(
                     x: np.ndarray,
                     begin: int,
@@ -561,7 +575,7 @@ def simulate(
                     measure: bool,
                     meas: np.ndarray,
                 ) -> tuple[int, int, float, int, int]:
-                    return segment(
+                    return seg(
                         x, t0, dt, begin, end, n_steps, t_end, breaks, log_every, ctx, tb, xb,
                         chain_sub, hist, etd, counts, work, measure, meas,
                     )

@@ -114,6 +114,18 @@ def segment(
     return st, n_new, t_stop, bad, sub
 
 
+def entry_point(dispatcher: Any, args: tuple[Any, ...]) -> Any:
+    """The compiled overload of ``dispatcher`` for ``args``, as a callable that skips the
+    dispatcher's type resolution on every call (about 3.5 us of the 9 us that entering
+    :func:`segment` with the loop's context costs; benchmarks/bench_python_controller.py).
+    Compiles (or loads from the cache) through the dispatcher first. The caller must pass
+    arguments of these same types on every call: the segment driver does."""
+    sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+    dispatcher.compile(sig)
+    overload = dispatcher.overloads.get(sig)
+    return dispatcher if overload is None else overload.entry_point
+
+
 def steps_of(value: float, dt: float, key: str, what: str, given: float) -> int:
     """``value`` [s] as a whole number of engine steps ``dt``; a ConfigError naming ``key``
     and the value ``given`` there otherwise."""
@@ -288,7 +300,9 @@ class SampledDriver:
             if chans and not self._channels(chans, t):
                 return None
         if type(out) is np.ndarray and out.shape == (6,) and out.dtype == np.float64:
-            tau = out.copy()
+            tau = out.copy()  # the fast path of the common case (a float64 6-vector)
+            if math.isfinite(sum(tau.tolist())):  # a sum is finite when every entry is
+                return tau
         else:
             try:
                 tau = np.array(out, dtype=float)
@@ -304,8 +318,7 @@ class SampledDriver:
                     f"shape {tau.shape}; a wrench has shape (6,) [N, N, N, N m, N m, N m]"
                 )
                 return None
-        # a sum is finite exactly when every entry is (barring an overflow of the sum)
-        if not math.isfinite(float(tau.sum())) and not np.isfinite(tau).all():
+        if not np.isfinite(tau).all():
             self.failure = (
                 f"controller {self.ctrl.label} at t = {t:.6g} s returned a non-finite "
                 f"command {tau.tolist()}"
