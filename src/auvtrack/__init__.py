@@ -7,12 +7,20 @@ schedules, a verified simulation core and labelled results.
 
 __version__ = "0.1.0"
 
-from auvtrack import controllers
-from auvtrack.dynamics.vehicle import load_vehicle
-from auvtrack.errors import ConfigError
-from auvtrack.guidance.mission import load_mission
-from auvtrack.sim.engine import simulate
-from auvtrack.sim.result import load_result
+from pathlib import Path as _Path
+
+from auvtrack._kernel_cache import drop_stale as _drop_stale
+
+# before any kernel is defined: compiled kernels of edited sources are compiled again
+# (numba invalidates its cache per file, not per call graph; auvtrack._kernel_cache)
+_drop_stale(_Path(__file__).resolve().parent)
+
+from auvtrack import controllers  # noqa: E402
+from auvtrack.dynamics.vehicle import load_vehicle  # noqa: E402
+from auvtrack.errors import ConfigError  # noqa: E402
+from auvtrack.guidance.mission import load_mission  # noqa: E402
+from auvtrack.sim.engine import simulate  # noqa: E402
+from auvtrack.sim.result import load_result  # noqa: E402
 
 __all__ = [
     "ConfigError",
