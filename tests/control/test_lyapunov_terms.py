@@ -104,7 +104,8 @@ def test_v_dot_identity_holds_term_by_term(general_run) -> None:
     size = cumulative_simpson(np.abs(terms), x=r.time, axis=0, initial=0.0)[-1]
     named = dict(zip(VDOT_TERMS, size, strict=True))
     assert named["actuators"] == 0.0  # ideal actuators
-    exercised = [n for n in VDOT_TERMS if n != "actuators"]
+    assert named["sampling"] == 0.0  # continuous time (tests/sim/test_sampled.py samples)
+    exercised = [n for n in VDOT_TERMS if n not in ("actuators", "sampling")]
     smallest = min(named[n] for n in exercised)
     assert smallest > 0.5  # J: none of the terms is negligible in this run
     v = r["V"]
@@ -120,7 +121,7 @@ def test_each_term_is_needed(general_run) -> None:
     total = terms.sum(axis=1)
     miss = np.abs(v - v[0] - cumulative_simpson(total, x=r.time, initial=0.0)).max()
     for j, name in enumerate(VDOT_TERMS):
-        if name == "actuators":
+        if name in ("actuators", "sampling"):
             continue
         without = total - terms[:, j]
         miss_j = np.abs(v - v[0] - cumulative_simpson(without, x=r.time, initial=0.0)).max()

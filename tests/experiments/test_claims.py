@@ -105,3 +105,13 @@ def test_claims_about_the_adaptive_law_are_not_applicable_to_another_controller(
         assert other[key].verdict == NOT_APPLICABLE and name in other[key].measured
     for key in set(own) - set(LAW_CLAIMS):
         assert other[key] == own[key]
+
+
+def test_the_lyapunov_claims_of_a_sampled_law_say_why_they_do_not_apply() -> None:
+    ds = synthetic_dataset()
+    sc = json.loads(ds.attrs["scenario"])
+    sc["controller"]["rate_hz"] = 50.0
+    c = {x.key: x for x in paper_claims(measure_run(ds, run_events(ds), sc), sc)}
+    for key in ("v_decreases", "q_decreases"):
+        assert c[key].verdict == NOT_APPLICABLE and "sampled at 50 Hz" in c[key].measured
+    assert c["gains"].verdict == HOLDS and c["unknown_start"].verdict == HOLDS

@@ -185,3 +185,23 @@ def test_the_tutorial_runs_as_written(tmp_path: Path) -> None:
     assert manifest["solver"]["controller_samples"] == 150
     r = load_result(out / "result.nc")
     assert np.linalg.norm(r["eta_err"][:, :3], axis=1).max() < 0.05
+
+
+def test_a_scenario_runs_the_papers_law_sampled_with_rate_and_delay() -> None:
+    """`controller.rate_hz` on a compiled law: Sampled(law) from the scenario, recorded in
+    the manifest's scenario; a delay without a rate is an error naming the key."""
+    from auvtrack.control.base import Sampled
+
+    spec, _ = load_scenario(
+        "paper-case-study", [*SHORT, "controller.rate_hz=50.0", "controller.delay=0.02"]
+    )
+    parts = build(spec)
+    ctrl = parts["controller"]
+    assert isinstance(ctrl, Sampled) and ctrl.rate_hz == 50.0 and ctrl.delay == 0.02
+    r = run_scenario(spec)
+    assert r.ok and r.solver["controller_samples"] == 200
+    assert r.scenario["controller"]["rate_hz"] == 50.0
+    assert r.scenario["controller"]["gains"]["K_v"][0] == 5e4  # the gains resolved as before
+    with pytest.raises(ConfigError, match="a delay needs a sample rate") as exc:
+        load_scenario("paper-case-study", ["controller.delay=0.02"])
+    assert exc.value.key == "controller"

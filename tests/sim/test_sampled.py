@@ -15,7 +15,7 @@ from scipy.signal import cont2discrete
 
 import auvtrack
 from auvtrack.actuators.motor import load_thruster_model
-from auvtrack.control.base import Command, PythonController, load_controller_class
+from auvtrack.control.base import Command, PythonController, Sampled, load_controller_class
 from auvtrack.errors import ConfigError
 from auvtrack.sim.actuation import ActuatorSetup
 from auvtrack.sim.engine import InitialState, simulate
@@ -327,3 +327,134 @@ def test_a_controller_class_is_loaded_from_a_file_with_clear_errors(tmp_path: Pa
     bad.write_text("x = 1\nraise RuntimeError('broken at import')\n")
     with pytest.raises(ConfigError, match=r"importing .* raised RuntimeError: broken at import"):
         load_controller_class("broken.py:X", tmp_path)
+
+
+# ---------------------------------------------------------------------------------------
+# the compiled laws, sampled (Sampled(law, rate_hz, delay))
+# ---------------------------------------------------------------------------------------
+
+
+def _offset(mis: Any) -> InitialState:
+    from tests.control.test_speed_gradient import offset_start
+
+    return offset_start(mis.reference, [0.05, -0.03, 0.02, 0.0, 0.01, 0.02], [0.0] * 6)
+
+
+def test_the_sampled_paper_law_converges_to_the_continuous_law_at_order_one() -> None:
+    """The speed-gradient law sampled at 100, 200 and 400 Hz (its U_k advanced by the held
+    U_k' over each period) against the continuous law on the same RK4 grid: the deviation
+    of the pose halves as the rate doubles (the hold is first order)."""
+    from auvtrack.control.speed_gradient import SpeedGradient
+
+    veh, mis = auvtrack.load_vehicle("rexrov"), auvtrack.load_mission("sampling")
+    kw: dict[str, Any] = {"duration": 4.0, "integrator": RK4(dt=0.0005), "log_interval": 0.01,
+                          "initial_state": _offset(mis)}
+    cont = simulate(veh, mis, SpeedGradient(), **kw)
+    errs = []
+    for rate in (100.0, 200.0, 400.0):
+        r = simulate(veh, mis, Sampled(SpeedGradient(), rate_hz=rate), **kw)
+        assert r.ok and r.solver["controller_samples"] == round(4.0 * rate)
+        errs.append(np.abs(r["eta_n"] - cont["eta_n"]).max())
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(np.abs(orders - 1.0) < 0.15), (errs, orders)
+    assert errs[0] > 1e-6  # and sampling is seen at all
+
+
+class PortPID:
+    """The compiled PID (auvtrack.control.pid.pid_control_ws, clamping only) written again
+    in numpy, its integral advanced as Sampled advances a law's state: z_{k+1} = z_k + T z'_k
+    with z'_k and tau_k from z_k."""
+
+    def __init__(self, gains: Any) -> None:
+        self.kp, self.ki, self.kd, self.z_max = gains.arrays()[:4]
+
+    def reset(self, setup: Any) -> None:
+        self.z = np.zeros(6)
+        self.period = setup.period
+
+    def update(self, t: float, m: Any) -> np.ndarray:
+        from auvtrack.dynamics.kinematics import jacobian
+
+        eta = m.eta_n.copy()
+        jm = np.empty((6, 6))
+        jacobian(eta, jm)
+        e = eta - m.eta_r_n
+        e[5] = np.pi - (np.pi - e[5]) % (2.0 * np.pi)
+        e_dot = jm @ m.nu_b - m.eta_r_dot_n
+        tau = -jm.T @ (self.kp @ e + self.ki @ self.z + self.kd @ e_dot)
+        grows = e * self.z > 0.0
+        z_dot = np.where(grows & (np.abs(self.z) >= self.z_max), 0.0, e)
+        self.z = self.z + self.period * z_dot
+        return tau
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.005])
+def test_a_python_port_of_the_pid_is_the_compiled_pid_at_the_same_rate(delay: float) -> None:
+    from auvtrack.control.pid import PID, matched_pid_gains
+    from auvtrack.control.speed_gradient import paper_gains
+
+    veh, mis = auvtrack.load_vehicle("rexrov"), auvtrack.load_mission("sampling")
+    gains = matched_pid_gains(paper_gains(), veh.structure(0.0).M)
+    kw: dict[str, Any] = {"duration": 10.0, "integrator": RK4(dt=0.005), "log_interval": 0.02,
+                          "initial_state": _offset(mis)}
+    compiled = simulate(veh, mis, Sampled(PID(gains), rate_hz=50.0, delay=delay), **kw)
+    port = simulate(veh, mis, PythonController(PortPID(gains), rate_hz=50.0, delay=delay), **kw)
+    assert compiled.ok and port.ok
+    scale = np.abs(compiled["eta_err"]).max()
+    assert np.abs(compiled["eta_n"] - port["eta_n"]).max() < 1e-9
+    assert np.abs(compiled["tau_cmd_b"] - port["tau_cmd_b"]).max() < 1e-9 * np.abs(
+        compiled["tau_cmd_b"]).max()
+    # and the comparison can fail: the continuous PID is visibly elsewhere
+    cont = simulate(veh, mis, PID(gains), **kw)
+    assert np.abs(cont["eta_n"] - compiled["eta_n"]).max() > 1e-3 * scale
+
+
+def test_the_v_identity_of_a_sampled_law_has_its_sampling_term() -> None:
+    """Between samples the U_k are constant, so V' = the dissipation + every group's
+    mismatch term (frozen_groups) + the sampling term v~^T (tau_held - tau_law(x)); V jumps
+    at each sample. Over each sample period, V(end) - V(start) equals the integral of the
+    terms; without the sampling term it does not."""
+    from scipy.integrate import simpson
+
+    from auvtrack.control.speed_gradient import SpeedGradient
+    from auvtrack.sim.monitors import VDOT_TERMS
+
+    veh, mis = auvtrack.load_vehicle("rexrov"), auvtrack.load_mission("sampling")
+    r = simulate(veh, mis, Sampled(SpeedGradient(), rate_hz=50.0), duration=2.0,
+                 integrator=RK4(dt=0.001), log_interval=0.001, initial_state=_offset(mis))
+    assert r.ok
+    t, v, terms = r.time, r["V"], r["vdot_terms"]
+    j_samp = VDOT_TERMS.index("sampling")
+    miss, miss_without, size = [], [], []
+    for k in range(100):
+        sel = (t >= 0.02 * k - 1e-9) & (t < 0.02 * (k + 1) - 1e-9)  # [t_k, t_{k+1})
+        tk, vk, terms_k = t[sel], v[sel], terms[sel]
+        assert tk.shape[0] == 20
+        total = simpson(terms_k.sum(axis=1), x=tk)
+        miss.append(abs(vk[-1] - vk[0] - total))
+        miss_without.append(abs(vk[-1] - vk[0] - total + simpson(terms_k[:, j_samp], x=tk)))
+        size.append(simpson(np.abs(terms_k[:, j_samp]), x=tk))
+    assert max(miss) < 1e-3 * max(size)
+    assert min(np.array(miss_without) / np.maximum(np.array(miss), 1e-300)) > 100.0
+
+
+def test_the_sampled_law_with_full_thrusters_does_not_depend_on_the_log_interval() -> None:
+    """The paper's law at 100 Hz with one sample of delay on the full thruster chains
+    (exponential RK4): the run completes and its states at common instants are the same
+    bits whether it logs every 0.01 s or every 0.1 s (logging does not split segments)."""
+    from auvtrack.control.speed_gradient import SpeedGradient
+
+    veh, mis = auvtrack.load_vehicle("rexrov"), auvtrack.load_mission("sampling")
+    act = ActuatorSetup.build(veh, full=load_thruster_model("rexrov-2kn"))
+    runs = [
+        simulate(veh, mis, Sampled(SpeedGradient(), rate_hz=100.0, delay=0.01), duration=2.0,
+                 actuators=act, integrator=ExponentialRK4(dt=0.01), log_interval=log,
+                 initial_state=_offset(mis))
+        for log in (0.01, 0.1)
+    ]
+    assert all(r.ok for r in runs)
+    fine, coarse = runs
+    idx = np.searchsorted(fine.time, coarse.time)
+    assert np.array_equal(fine.time[idx], coarse.time)
+    for name in ("eta_n", "nu_b", "n_thr", "tau_cmd_b", "V"):
+        assert np.array_equal(fine[name][idx], coarse[name]), name

@@ -42,6 +42,7 @@ __all__ = [
     "ControllerSetup",
     "Measurement",
     "PythonController",
+    "Sampled",
     "SampledController",
     "load_controller_class",
 ]
@@ -217,6 +218,60 @@ class PythonController:
             "rate_hz": self.rate_hz,
             "delay": self.delay,
             "parameters": dict(params) if isinstance(params, dict) else None,
+        }
+
+
+@dataclass(frozen=True)
+class Sampled:
+    """One of the compiled laws (:class:`~auvtrack.control.speed_gradient.SpeedGradient`,
+    :class:`~auvtrack.control.computed_torque.ComputedTorque`,
+    :class:`~auvtrack.control.pid.PID`) run digitally: evaluated at ``rate_hz`` on the state
+    at each sample instant, its command held (zero-order hold) and applied after ``delay``,
+    as a :class:`PythonController` is. Its internal state (the matrices U_k, the PID's
+    integral) advances by its continuous law with the sampled signals held over the period:
+    U_{k+1} = U_k + T U'(t_k) (forward Euler on the held derivative; docs/python-controllers.md,
+    "Compiled laws, sampled"), and is constant between samples.
+
+    Attributes
+    ----------
+    law : SpeedGradient, ComputedTorque or PID
+    rate_hz : float
+        Sample rate [Hz], > 0.
+    delay : float
+        [s], >= 0.
+    """
+
+    law: Any
+    rate_hz: float
+    delay: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_rate(self.rate_hz, self.delay)
+        if not hasattr(self.law, "gains") or not callable(getattr(self.law, "describe", None)):
+            raise ConfigError(
+                "must be a SpeedGradient, ComputedTorque or PID",
+                key="controller",
+                value=type(self.law).__name__,
+            )
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def name(self) -> str:
+        return type(self.law).__name__
+
+    @property
+    def label(self) -> str:
+        return f"{self.name} at {self.rate_hz:g} Hz"
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            **self.law.describe(),
+            "rate_hz": self.rate_hz,
+            "delay": self.delay,
+            "sampled": "zero-order hold; internal state U_{k+1} = U_k + T U'(t_k)",
         }
 
 

@@ -284,4 +284,17 @@ def paper_claims(m: RunMeasurements, scenario: dict[str, Any] | None = None) -> 
             Claim(c.key, c.statement, c.source, why, NOT_APPLICABLE) if c.key in LAW_CLAIMS else c
             for c in out
         ]
+    elif isinstance(ctrl, dict) and ctrl.get("rate_hz") is not None:
+        why = (
+            f"{NOT_APPLICABLE}: the law runs sampled at {ctrl['rate_hz']:g} Hz, so U_k and V "
+            "jump at each of its samples and eq. (27) (continuous time) does not describe "
+            "it; the V' identity with its sampling term, v~^T (tau_held - tau_law), is the "
+            "channel vdot_terms"
+        )
+        out = [
+            Claim(c.key, c.statement, c.source, why, NOT_APPLICABLE)
+            if c.key in ("v_decreases", "q_decreases")
+            else c
+            for c in out
+        ]
     return out

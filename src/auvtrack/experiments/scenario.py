@@ -43,7 +43,23 @@ Vec6 = tuple[float, float, float, float, float, float]
 SIMILAR = "similar"
 
 
-class SpeedGradientController(Frozen):
+class _Digital(Frozen):
+    """``rate_hz`` [Hz]: run the law digitally at this rate (zero-order hold, its state
+    advanced by its continuous law over each period; docs/python-controllers.md, "Compiled
+    laws, sampled"); none: in continuous time. ``delay`` [s]: from a sample to its command
+    taking effect (a sampled law only)."""
+
+    rate_hz: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
+    delay: float = Field(default=0.0, ge=0.0, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _delay_needs_rate(self) -> _Digital:
+        if self.delay and self.rate_hz is None:
+            raise ValueError("a delay needs a sample rate: give controller.rate_hz too")
+        return self
+
+
+class SpeedGradientController(_Digital):
     """The paper's law (Section 3). ``gains``: a preset name (``paper``), a gains file, the
     gains inline (K_p, K_v, gamma, adapt, leakage), or ``similar`` (the paper's gains scaled
     to the vehicle, :func:`auvtrack.control.presets.similar_gains`). Left out: the preset
@@ -56,7 +72,7 @@ class SpeedGradientController(Frozen):
     known_cable: bool = False
 
 
-class ComputedTorqueController(Frozen):
+class ComputedTorqueController(_Digital):
     """Computed torque with the vehicle's nominal model (K_p, K_v from ``gains``, as for
     the speed-gradient law)."""
 
@@ -67,7 +83,7 @@ class ComputedTorqueController(Frozen):
     known_cable: bool = False
 
 
-class PIDController(Frozen):
+class PIDController(_Digital):
     """The nonlinear PID. ``gains``: PID gains inline, or the name (or file) of a
     speed-gradient preset whose closed-loop bandwidth the PID is matched to
     (docs/controller.md, "Baselines"; by default the vehicle's preset, as for the
@@ -448,8 +464,14 @@ CONTROLLER_FACTORIES: dict[str, Any] = {
 
 
 def build_controller(c: Any, vehicle: Any) -> Any:
-    """The controller a scenario's ``controller`` table describes, for ``vehicle``."""
-    return CONTROLLER_FACTORIES[c.kind](c, vehicle)
+    """The controller a scenario's ``controller`` table describes, for ``vehicle`` (a
+    compiled law with ``rate_hz`` sampled: :class:`auvtrack.control.base.Sampled`)."""
+    law = CONTROLLER_FACTORIES[c.kind](c, vehicle)
+    if c.kind != "python" and c.rate_hz is not None:
+        from auvtrack.control.base import Sampled
+
+        return Sampled(law, rate_hz=c.rate_hz, delay=c.delay)
+    return law
 
 
 def build(spec: ScenarioSpec) -> dict[str, Any]:
@@ -640,7 +662,7 @@ def _record(spec: ScenarioSpec, controller: Any, mission: Any) -> dict[str, Any]
     mission's events induce (``mission_variations``, applied by the mission, not again)."""
     rec = spec.model_dump(mode="json")
     rec["integrator"]["dt"] = spec.integrator.step
-    gains = getattr(controller, "gains", None)
+    gains = getattr(getattr(controller, "law", controller), "gains", None)  # Sampled(law)
     if gains is not None and hasattr(gains, "model_dump"):
         rec["controller"]["gains_source"] = rec["controller"].get("gains")
         rec["controller"]["gains"] = gains.model_dump(mode="json")

@@ -17,7 +17,7 @@ from typing import Any, Literal
 import numpy as np
 
 from auvtrack.actuators.observer import N_CHAIN
-from auvtrack.control.base import PythonController
+from auvtrack.control.base import PythonController, Sampled
 from auvtrack.control.pid import PID as PIDController
 from auvtrack.control.speed_gradient import GROUP_NAMES, SpeedGradient
 from auvtrack.dynamics import model as mdl
@@ -77,7 +77,7 @@ from auvtrack.sim.sampled import (
     segment,
 )
 
-Controller = SpeedGradient | PIDController | PythonController
+Controller = SpeedGradient | PIDController | PythonController | Sampled
 
 #: Default logging interval of the adaptive matrices U when the log is faster [s].
 ADAPTIVE_LOG_INTERVAL = 0.1
@@ -233,6 +233,9 @@ def simulate(
         ``r_b_b`` (and ``q_nb`` with quaternions); status and message say whether and why
         the run stopped early.
     """
+    sampled_law = controller if isinstance(controller, Sampled) else None
+    if sampled_law is not None:
+        controller = sampled_law.law  # the law itself below; the driver samples it
     reference = None
     if mission is not None:
         reference = getattr(mission, "reference", mission)
@@ -365,13 +368,15 @@ def simulate(
         actuators=act_arrays,
         chain=None if chain is None else chain.arrays(),
         n_ctrl=n_ctrl,
+        sampled=sampled_law is not None,
     )
     driver: SampledDriver | None = None
-    if isinstance(controller, PythonController):
+    digital = sampled_law if sampled_law is not None else controller
+    if isinstance(digital, PythonController | Sampled):
         assert reference is not None
         if not isinstance(integ, RK4 | MultirateRK4 | ExponentialRK4):
             raise ConfigError(
-                "a sampled Python controller runs with the fixed-step engines "
+                "a sampled controller runs with the fixed-step engines "
                 "(exponential_rk4, rk4, multirate_rk4)",
                 key="integrator",
                 value=integ.name,
@@ -379,7 +384,7 @@ def simulate(
         if not (integ.dt > 0.0 and math.isfinite(integ.dt)):
             raise ConfigError("RK4 step must be a finite number > 0", key="dt", value=integ.dt)
         driver = SampledDriver(
-            controller,
+            digital,
             ctx,
             vehicle,
             reference,
@@ -399,6 +404,8 @@ def simulate(
         q0 = np.empty(4)
         quaternion_from_euler(eta0[3], eta0[4], eta0[5], q0)
         x0 = np.concatenate([eta0[:3], q0, nu0])
+    if chain is not None:
+        x0 = np.concatenate([x0, np.zeros(chain.n * N_CHAIN)])  # set below
     if driver is not None:
         # the first sample, at t0: nothing applied yet (zeros); its command is held from t0
         # (or queued), and the thrusters start in steady state under what is held
@@ -407,7 +414,6 @@ def simulate(
     if chain is not None:
         # the thrusters start in steady state under the thrust the controller asks for
         n_thr = chain.n
-        x0 = np.concatenate([x0, np.zeros(n_thr * N_CHAIN)])
         control_signals(t0, t0, x0, ctx, np.zeros(x0.shape[0]))
         sig0 = ctx[16]
         f0 = sig0[SIG_F + B_F_IDEAL * n_thr : SIG_F + (B_F_IDEAL + 1) * n_thr].copy()
@@ -480,7 +486,8 @@ def simulate(
             if isinstance(controller, SpeedGradient) and reference is not None:
                 channels.update(
                     speed_gradient_channels(
-                        vehicle, reference, controller, t_log, x_log, sig, u_every, index0, gains
+                        vehicle, reference, controller, t_log, x_log, sig, u_every, index0, gains,
+                        sampled=sampled_law is not None,
                     )
                 )
             elif is_pid and reference is not None:
@@ -557,12 +564,13 @@ def simulate(
             if driver is not None:
                 work = rk4_workspace(x0.shape[0], 0 if chain is None else chain.n)
                 n_log_seen = [0]
+                law_period = driver.ctrl.period if driver.law else 0.0
 
                 seg = entry_point(
                     segment,
                     (
                         work[0], t0, dt, 0, 0, n_steps, t_end, breaks, log_every, ctx, t_buf,
-                        x_buf, chain_sub, hist, etd, counts, work, True, driver.buf,
+                        x_buf, chain_sub, hist, etd, counts, work, True, driver.buf, law_period,
                     ),
                 )
 
@@ -577,7 +585,7 @@ def simulate(
                 ) -> tuple[int, int, float, int, int]:
                     return seg(
                         x, t0, dt, begin, end, n_steps, t_end, breaks, log_every, ctx, tb, xb,
-                        chain_sub, hist, etd, counts, work, measure, meas,
+                        chain_sub, hist, etd, counts, work, measure, meas, law_period,
                     )
 
                 def flush(
@@ -722,7 +730,7 @@ def simulate(
                 "duration": duration,
                 "attitude": attitude,
                 "mission": None if mission is None else getattr(mission, "name", "reference"),
-                "controller": None if controller is None else controller.describe(),
+                "controller": None if digital is None else digital.describe(),
                 "actuators": "ideal" if actuators is None else actuators.describe(),
             },
             seed=seed,

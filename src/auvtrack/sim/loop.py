@@ -19,9 +19,12 @@ would defeat the cache).
 index  content
 =====  ====================================================================
 0      flags (int64): [attitude (0 Euler, 1 quaternion), controller, known current,
-       known cable, actuator mode, saturation mode, controller knows the inflow]
+       known cable, actuator mode, saturation mode, controller knows the inflow, first
+       chain state, controller states, sampled (the law is evaluated at sample instants
+       only and its command held: :mod:`auvtrack.sim.sampled`)]
 1      vehicle parameter schedule (PackedSchedule.arrays)
-2      thrust wrench schedule
+2      thrust wrench schedule (the open-loop wrench; with a sampled controller the held
+       command, its constant)
 3      cable wrench schedule
 4, 5   current knot times (n,) and values (n, 3)
 6-9    workspaces p (N_P), tau_t (6), tau_c (6), vc_n (3)
@@ -122,7 +125,8 @@ FULL = 3
     F_INFLOW,
     F_CHAIN,
     F_N_CTRL,
-) = range(9)
+    F_SAMPLED,
+) = range(10)
 
 #: Index of the first controller state in x (U for the speed gradient, z for the PID).
 U_OFFSET = 12
@@ -184,6 +188,7 @@ def make_context(
     actuators: tuple[np.ndarray, ...] | None = None,
     chain: tuple[np.ndarray, ...] | None = None,
     n_ctrl: int = 0,
+    sampled: bool = False,
 ) -> tuple[Any, ...]:
     """The ``ctx`` tuple of :func:`system_rhs` (layout in the module docstring)."""
     if reference is None:
@@ -227,6 +232,7 @@ def make_context(
             int(inflow_known),
             12 + n_ctrl,
             n_ctrl,
+            int(sampled),
         ],
         dtype=np.int64,
     )
@@ -359,6 +365,9 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
     known_current, known_cable = flags[F_KNOWN_CURRENT] == 1, flags[F_KNOWN_CABLE] == 1
     sat_mode, inflow_known = flags[F_SATURATION], flags[F_INFLOW] == 1
     c0, nc = flags[F_CHAIN], flags[F_N_CTRL]
+    # a compiled law sampled at its rate: evaluated at the sample instants only (the driver
+    # clears the flag for that call), tau_cmd held between them, its state constant
+    sampled = flags[F_SAMPLED] == 1
     vs, ts, cs, cgrid, cvals = ctx[1], ctx[2], ctx[3], ctx[4], ctx[5]
     ws_p, tau_t, tau_c, vc_n = ctx[6], ctx[7], ctx[8], ctx[9]
     br, coef, sinp = ctx[11]
@@ -387,7 +396,10 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
         reference_eval(t, br, coef, sinp, eta_r)
         t_key[0] = t
         t_key[1] = side
-    if ctrl != OPEN_LOOP:
+    if sampled:
+        for i in range(nc):
+            out[U_OFFSET + i] = 0.0
+    elif ctrl != OPEN_LOOP:
         if known_current:
             _body_current(x, vc_n, mat[sg.WS_J, 0:3, 0:3], vc_b)
         if ctrl == SPEED_GRADIENT:
@@ -445,7 +457,7 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
         obs.chain_rhs(z, f_id, v_a if inflow_known else va_zero, v_a, ch, out[c0 : c0 + n_z], y)
         _chain_signals(n_thr, z, y, sig)
     _thrust_wrench(mode, b, sig, tau_t)
-    if ctrl == PID and sig[SIG_SCALE] < 1.0:
+    if ctrl == PID and sig[SIG_SCALE] < 1.0 and not sampled:
         pid_back_calculation_ws(
             x[0:6],
             sig[SIG_DEFICIT : SIG_DEFICIT + 6],

@@ -50,6 +50,7 @@ from auvtrack.sim.loop import (
     B_SAT,
     B_U_A,
     B_VA,
+    F_SAMPLED,
     N_BLOCKS,
     SIG_F,
     SIG_SCALE,
@@ -70,6 +71,7 @@ VDOT_TERMS = (
     "frozen_groups",
     "leakage",
     "time_variation",
+    "sampling",
 )
 
 WRENCH_UNITS = "N,N,N,N m,N m,N m"
@@ -101,12 +103,15 @@ def _signals_kernel(
     blocks: np.ndarray,
     held: np.ndarray,
 ) -> None:
-    """The loop's signals at every log point: wrenches (n, 3, 6) = tau_cmd, tau_t, tau_c;
+    """The loop's signals at every log point: wrenches (n, 5, 6) = tau_cmd, tau_t, tau_c;
     the current into wrenches[:, 3, :3]; the allocation scale (n,); the per-thruster
     blocks (n, N_BLOCKS, n_thr). ``held`` (n, 6), when it has rows: the wrench a sampled
     controller had in effect at each point (the constant of the thrust schedule is set to
-    it first; :data:`auvtrack.sim.loop.EXTERNAL`)."""
+    it first; :mod:`auvtrack.sim.sampled`). A sampled compiled law (the loop's ``sampled``
+    flag) is also evaluated at each point, its command (what it would command in
+    continuous time, with its state as held) into wrenches[:, 4]."""
     sig = ctx[16]
+    flags = ctx[0]
     n_thr = blocks.shape[2]
     scratch = np.empty(x_log.shape[1])
     p0 = ctx[2][0]
@@ -115,6 +120,12 @@ def _signals_kernel(
         if held.shape[0] > 0:
             for a in range(6):
                 p0[a] = held[i, a]
+        if flags[F_SAMPLED] == 1:
+            flags[F_SAMPLED] = 0
+            control_signals(t, t, x_log[i], ctx, scratch)
+            flags[F_SAMPLED] = 1
+            for a in range(6):
+                wrenches[i, 4, a] = sig[SIG_TAU_CMD + a]
         control_signals(t, t, x_log[i], ctx, scratch)
         for a in range(6):
             wrenches[i, 0, a] = sig[SIG_TAU_CMD + a]
@@ -133,7 +144,7 @@ def _signals(
 ) -> dict[str, np.ndarray]:
     n = t_log.shape[0]
     n_thr = ctx[14][2].shape[0]
-    wrenches = np.zeros((n, 4, 6))
+    wrenches = np.zeros((n, 5, 6))
     scale = np.empty(n)
     blocks = np.empty((n, N_BLOCKS, n_thr))
     _signals_kernel(
@@ -150,6 +161,7 @@ def _signals(
         "tau_t": wrenches[:, 1].copy(),
         "tau_c": wrenches[:, 2].copy(),
         "vc_n": wrenches[:, 3, :3].copy(),
+        "tau_law": wrenches[:, 4].copy(),
         "scale": scale,
     }
     assert len(SIGNAL_BLOCKS) == N_BLOCKS
@@ -237,6 +249,8 @@ def _speed_gradient_monitor(
     tau_c: np.ndarray,
     tau_t: np.ndarray,
     tau_cmd: np.ndarray,
+    sampled: bool,
+    tau_law: np.ndarray,
     out_eta_r: np.ndarray,
     out_e: np.ndarray,
     out_ve: np.ndarray,
@@ -348,7 +362,8 @@ def _speed_gradient_monitor(
                     s += du[g, a, b] * phi[g, b]
                 out_mismatch[i, a] += s
                 dphi_dot_ve += s * ve[a]
-            if adapt[g] == 0.0:
+            if adapt[g] == 0.0 or sampled:
+                # U_k' = 0 here (frozen; or constant between the samples of a sampled law)
                 t_frozen += dphi_dot_ve
             else:
                 s = 0.0
@@ -362,6 +377,7 @@ def _speed_gradient_monitor(
         t_cur = 0.0
         t_cab = 0.0
         t_act = 0.0
+        t_samp = 0.0
         for a in range(6):
             for b in range(6):
                 t_pos -= e[a] * kp[a, b] * e[b]
@@ -369,6 +385,8 @@ def _speed_gradient_monitor(
                 t_cur -= ve[a] * m[a, b] * (d_true[b] - d[b])
             t_cab += ve[a] * tau_c[i, a]
             t_act += ve[a] * (tau_t[i, a] - tau_cmd[i, a])
+            if sampled:  # the held command against the law's at this state
+                t_samp += ve[a] * (tau_cmd[i, a] - tau_law[i, a])
         for a in range(3):
             t_cur += e[a] * vc_n[i, a]
         out_terms[i, 0] = t_pos
@@ -379,6 +397,7 @@ def _speed_gradient_monitor(
         out_terms[i, 5] = t_frozen
         out_terms[i, 6] = t_leak
         out_terms[i, 7] = t_var
+        out_terms[i, 8] = t_samp
 
 
 def speed_gradient_channels(
@@ -391,8 +410,12 @@ def speed_gradient_channels(
     u_every: int = 1,
     index0: int = 0,
     gains: tuple[np.ndarray, ...] | None = None,
+    sampled: bool = False,
 ) -> dict[str, Channel]:
-    """Tracking errors, adaptive matrices, Q, V, ||U_k - U_k*|| and the V' terms.
+    """Tracking errors, adaptive matrices, Q, V, ||U_k - U_k*|| and the V' terms; with
+    ``sampled`` (the law run digitally) the U_k are constant between samples (their terms
+    join ``frozen_groups``, no leakage term) and the held command differs from the law's at
+    the current state (the ``sampling`` term); V jumps at every sample.
 
     The matrices U themselves (612 numbers a point) are kept at every ``u_every``-th log
     point only, counting from ``index0`` (the index of ``t_log[0]`` in the whole run);
@@ -423,6 +446,8 @@ def speed_gradient_channels(
         np.ascontiguousarray(sig["tau_c"]),
         np.ascontiguousarray(sig["tau_t"]),
         np.ascontiguousarray(sig["tau_cmd"]),
+        sampled,
+        np.ascontiguousarray(sig["tau_law"]),
         eta_r,
         e_eta,
         v_err,

@@ -37,11 +37,23 @@ from auvtrack.control.base import (
     ControllerSetup,
     Measurement,
     PythonController,
+    Sampled,
     user_traceback,
 )
 from auvtrack.errors import ConfigError
 from auvtrack.sim.integrators import OK, rk4_run
-from auvtrack.sim.loop import B_F, B_SAT, SIG_F, SIG_SCALE, SIG_TAU_T, control_signals
+from auvtrack.sim.loop import (
+    B_F,
+    B_SAT,
+    F_N_CTRL,
+    F_SAMPLED,
+    SIG_F,
+    SIG_SCALE,
+    SIG_TAU_CMD,
+    SIG_TAU_T,
+    U_OFFSET,
+    control_signals,
+)
 
 #: Status of a run stopped by its Python controller (raised, or returned a bad command).
 CONTROLLER_FAILED = "controller_failed"
@@ -50,14 +62,40 @@ CONTROLLER_FAILED = "controller_failed"
 _WHOLE = 1e-9
 
 #: Layout of the flat measurement buffer :func:`segment` fills (per-thruster blocks after
-#: M_F, each n_thr long: thrust, then the voltage-saturation flags).
+#: M_F, each n_thr long: thrust, then the voltage-saturation flags; then, for a sampled
+#: compiled law, its command (6) and the derivative of its state at the last sample).
 M_ETA, M_NU, M_ETA_R, M_DETA_R, M_DDETA_R, M_TAU_CMD, M_TAU_T = (6 * i for i in range(7))
 M_SCALE = 42
 M_F = 43
 
 
-def measurement_size(n_thrusters: int) -> int:
-    return M_F + 2 * n_thrusters
+def measurement_size(n_thrusters: int, n_ctrl: int = 0) -> int:
+    return M_F + 2 * n_thrusters + 6 + n_ctrl
+
+
+@njit(cache=True)
+def law_sample(
+    t: float, x: np.ndarray, ctx: Any, period: float, scratch: np.ndarray, meas: np.ndarray
+) -> None:
+    """A compiled law at a sample instant t_k (:class:`auvtrack.control.base.Sampled`): its
+    state advances by the derivative found at the last sample held over the period, U_k =
+    U_{k-1} + T U'_{k-1} (zero before the first), then the law is evaluated at (t_k, x) with
+    U_k: its command into ``meas`` (after the thruster blocks) and its state derivative kept
+    there for the next sample. The loop's ``sampled`` flag is cleared for that evaluation
+    only."""
+    flags = ctx[0]
+    nc = flags[F_N_CTRL]
+    base = meas.shape[0] - 6 - nc
+    for i in range(nc):
+        x[U_OFFSET + i] += period * meas[base + 6 + i]
+    flags[F_SAMPLED] = 0
+    control_signals(t, t, x, ctx, scratch)
+    flags[F_SAMPLED] = 1
+    sig = ctx[16]
+    for i in range(6):
+        meas[base + i] = sig[SIG_TAU_CMD + i]
+    for i in range(nc):
+        meas[base + 6 + i] = scratch[U_OFFSET + i]
 
 
 @njit(cache=True)
@@ -81,12 +119,14 @@ def segment(
     work: Any,
     measure: bool,
     meas: np.ndarray,
+    law_period: float,
 ) -> tuple[int, int, float, int, int]:
     """One segment between sampled instants: :func:`~auvtrack.sim.integrators.rk4_run` for
     the grid steps ``begin <= k < end``, then (``measure``) the measurement at the segment's
     end into ``meas`` (layout ``M_*``): the state, the reference and its two derivatives, and
     the loop's signals under the command held over the segment (the left limits at the
-    sample instant). One compiled call per segment: the context is unboxed once."""
+    sample instant); with ``law_period`` > 0 (a sampled compiled law) then
+    :func:`law_sample`. One compiled call per segment: the context is unboxed once."""
     st, n_new, t_stop, bad, sub = rk4_run(
         x0, t0, dt, begin, end, n_steps, t_final, breaks, log_every, ctx, t_log, x_log,
         chain_substeps, hist, etd, counts, work,
@@ -98,7 +138,7 @@ def segment(
         sig = ctx[16]
         eta_r = ctx[13][0]
         held = ctx[2][0]
-        n_thr = (meas.shape[0] - M_F) // 2
+        n_thr = (meas.shape[0] - M_F - 6 - ctx[0][F_N_CTRL]) // 2
         for i in range(6):
             meas[M_ETA + i] = x[i]
             meas[M_NU + i] = x[6 + i]
@@ -111,6 +151,8 @@ def segment(
         for j in range(n_thr):
             meas[M_F + j] = sig[SIG_F + B_F * n_thr + j]
             meas[M_F + n_thr + j] = sig[SIG_F + B_SAT * n_thr + j]
+        if law_period > 0.0:
+            law_sample(t, x, ctx, law_period, work[3], meas)
     return st, n_new, t_stop, bad, sub
 
 
@@ -142,6 +184,21 @@ def steps_of(value: float, dt: float, key: str, what: str, given: float) -> int:
     return n
 
 
+class _LawOutput:
+    """The "controller object" of a sampled compiled law: its command was computed in the
+    compiled segment (:func:`law_sample`) and is read from the measurement buffer."""
+
+    def __init__(self, driver: SampledDriver) -> None:
+        self.driver = driver
+
+    def reset(self, setup: ControllerSetup) -> None:
+        pass
+
+    def update(self, t: float, m: Measurement) -> np.ndarray:
+        d = self.driver
+        return d.buf[d.law_at : d.law_at + 6].copy()
+
+
 class SampledDriver:
     """The held command and the controller's bookkeeping for one run.
 
@@ -157,7 +214,7 @@ class SampledDriver:
 
     def __init__(
         self,
-        ctrl: PythonController,
+        ctrl: PythonController | Sampled,
         ctx: Any,
         vehicle: Any,
         reference: Any,
@@ -193,7 +250,11 @@ class SampledDriver:
         n_thr = f_max.shape[0]
         self.n_thr = n_thr
         # the measurement: read-only views on one flat buffer that segment() refills
-        self.buf = np.zeros(measurement_size(n_thr))
+        self.law = isinstance(ctrl, Sampled)
+        n_ctrl = int(ctx[0][F_N_CTRL]) if self.law else 0
+        self.buf = np.zeros(measurement_size(n_thr, n_ctrl))
+        self.law_at = M_F + 2 * n_thr  # the sampled law's command in buf
+        self.obj: Any = _LawOutput(self) if self.law else ctrl.obj  # type: ignore[union-attr]
 
         def view(a: int, n: int) -> np.ndarray:
             v = self.buf[a : a + n]
@@ -245,7 +306,7 @@ class SampledDriver:
     def start(self, x0: np.ndarray) -> None:
         """``reset``, then the first sample at t0, where nothing has been applied yet (the
         signals of the measurement are zero)."""
-        self.ctrl.obj.reset(self.setup)
+        self.obj.reset(self.setup)
         b = self.buf
         b[M_ETA : M_ETA + 6] = x0[0:6]
         b[M_NU : M_NU + 6] = x0[6:12]
@@ -253,6 +314,8 @@ class SampledDriver:
         b[M_ETA_R : M_ETA_R + 6] = eta_r
         b[M_DETA_R : M_DETA_R + 6] = deta_r
         b[M_DDETA_R : M_DDETA_R + 6] = ddeta_r
+        if self.law:
+            law_sample(self.t0, x0, self.ctx, self.ctrl.period, np.empty(x0.shape[0]), b)
         self.update(0)
 
     def apply_due(self, step: int) -> bool:
@@ -273,7 +336,7 @@ class SampledDriver:
         self.meas.alloc_scale = float(self.buf[M_SCALE]) if step else 1.0
         w0 = time.perf_counter()
         try:
-            out = self.ctrl.obj.update(t, self.meas)
+            out = self.obj.update(t, self.meas)
         except Exception as exc:
             self.callback_s += time.perf_counter() - w0
             tb = user_traceback(exc)
@@ -412,8 +475,11 @@ def drive(
                 changed = changed or driver.d == 0
             if changed:
                 hist[2, 0, 0] = 0.0  # the chain inputs jump: no extrapolation across
-        if pending:  # the point logged at b takes the command in effect from b on
+        if pending:
+            # the point logged at b takes the command in effect from b on, and the state
+            # from b on (a sampled law's state has just taken its step: right-continuous)
             record(n_acc - 1, n_acc)
+            x_acc[n_acc - 1] = x
             pending = False
         if n_acc >= chunk_logs:
             emit(n_acc)
