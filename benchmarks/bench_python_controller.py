@@ -91,7 +91,7 @@ def _entry_cost(veh: Any, mis: Any, act: Any, n: int = 20000) -> tuple[float, fl
     finally:
         eng.SampledDriver.__init__ = orig  # type: ignore[method-assign]
     ctx = grab["ctx"]
-    x = np.zeros(int(ctx[0][F_CHAIN]) + act.chain.n * N_CHAIN)  # plant, then the chains
+    x = np.zeros(int(ctx.flags[F_CHAIN]) + act.chain.n * N_CHAIN)  # plant, then the chains
     out = np.empty_like(x)
     w0 = time.perf_counter()
     for _ in range(n):

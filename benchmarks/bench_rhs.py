@@ -87,12 +87,12 @@ def _system_rhs(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> f
 @njit
 def _time_inputs(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
     x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
-    vs, cs, p, tau_c, vc_n = ctx[1], ctx[3], ctx[6], ctx[8], ctx[9]
+    vs, cs, p, tau_c, vc_n = ctx.vehicle, ctx.cable, ctx.p, ctx.tau_c, ctx.vc_n
     s = 0.0
     for i in range(n):
         ti = t + 1e-9 * i
         schedule_value(ti, t, cs[0], cs[1], cs[2], cs[3], cs[4], cs[5], cs[6], tau_c)
-        current_at(ti, ctx[4], ctx[5], vc_n)
+        current_at(ti, ctx.current_grid, ctx.current_values, vc_n)
         schedule_value(ti, t, vs[0], vs[1], vs[2], vs[3], vs[4], vs[5], vs[6], p)
         s += p[0] + tau_c[0] + vc_n[0]
     return s
@@ -101,7 +101,7 @@ def _time_inputs(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
 @njit
 def _reference(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
     x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
-    (br, coef, sinp), eta_r = ctx[11], ctx[13][0]
+    (br, coef, sinp), eta_r = ctx.reference, ctx.ctrl.ref
     s = 0.0
     for i in range(n):
         reference_eval(t + 1e-9 * i, br, coef, sinp, eta_r)
@@ -112,17 +112,17 @@ def _reference(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> fl
 @njit
 def _speed_gradient(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
     x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
-    kp, kv, gamma, adapt, sigma = ctx[12]
-    eta_r, vc_b = ctx[13][0], ctx[13][1]
-    tau = ctx[16][loop.SIG_TAU_CMD : loop.SIG_TAU_CMD + 6]
-    nc = ctx[0][loop.F_N_CTRL]
+    kp, kv, gamma, adapt, sigma = ctx.gains
+    eta_r, vc_b = ctx.ctrl.ref, ctx.ctrl.vc_b
+    tau = ctx.signals[loop.SIG_TAU_CMD : loop.SIG_TAU_CMD + 6]
+    nc = ctx.flags[loop.F_N_CTRL]
     u, u_dot = x[loop.U_OFFSET : loop.U_OFFSET + nc], out[loop.U_OFFSET : loop.U_OFFSET + nc]
     s = 0.0
     for _ in range(n):
         x[6] += 1e-15  # a new state each call
         sg.speed_gradient_ws(
-            x[0:6], x[6:12], eta_r, u, kp, kv, gamma, ctx[18], adapt, sigma, vc_b, ctx[19],
-            ctx[20], tau, u_dot,
+            x[0:6], x[6:12], eta_r, u, kp, kv, gamma, ctx.gamma_diag, adapt, sigma, vc_b,
+            ctx.vec_ws, ctx.mat_ws, tau, u_dot,
         )  # fmt: skip
         s += tau[0]
     return s
@@ -131,8 +131,8 @@ def _speed_gradient(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) 
 @njit
 def _static_actuators(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
     x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
-    flags, sig, tau_t = ctx[0], ctx[16], ctx[7]
-    b, b_pinv, f_max, pos, dirs, k1, k2, n_max = ctx[14]
+    flags, sig, tau_t = ctx.flags, ctx.signals, ctx.tau_t
+    b, b_pinv, f_max, pos, dirs, k1, k2, n_max = ctx.actuators
     s = 0.0
     for _ in range(n):
         sig[loop.SIG_TAU_CMD] += 1e-12
@@ -146,9 +146,9 @@ def _static_actuators(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray
 @njit
 def _chains(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
     x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
-    sig, (ch, y) = ctx[16], ctx[17]
+    sig, (ch, y) = ctx.signals, ctx.chain
     n_thr = y.shape[1]
-    c0 = ctx[0][loop.F_CHAIN]
+    c0 = ctx.flags[loop.F_CHAIN]
     f_id = sig[loop.SIG_F + loop.B_F_IDEAL * n_thr : loop.SIG_F + (loop.B_F_IDEAL + 1) * n_thr]
     v_a = sig[loop.SIG_F + loop.B_VA * n_thr : loop.SIG_F + (loop.B_VA + 1) * n_thr]
     z, z_dot = x[c0 : c0 + n_thr * obs.N_CHAIN], out[c0 : c0 + n_thr * obs.N_CHAIN]
@@ -166,7 +166,9 @@ def _plant(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
     s = 0.0
     for _ in range(n):
         x[6] += 1e-15
-        mdl.plant_rhs_euler_ws(x[0:12], ctx[7], ctx[8], ctx[9], ctx[6], ctx[21], out[0:12])
+        mdl.plant_rhs_euler_ws(
+            x[0:12], ctx.tau_t, ctx.tau_c, ctx.vc_n, ctx.p, ctx.plant_ws, out[0:12]
+        )
         s += out[7]
     return s
 

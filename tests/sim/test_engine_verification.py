@@ -126,14 +126,14 @@ def test_sparsity_pattern_holds_every_dependency_along_a_saturating_run(
     pattern = integ.jacobian_sparsity(xs[0], 0.0, 5.0, ctx).toarray() != 0
     n = xs.shape[0]
     n_thr = r["n_thr"].shape[1]
-    c0 = ctx[0][integ.F_CHAIN]
+    c0 = ctx.flags[integ.F_CHAIN]
     assert pattern.shape == (xs.shape[1], xs.shape[1])
     # the structure the model has: the chains read the controller (allocation), the
     # vehicle reads the chains (thrust), each chain reads only itself among the chains
     assert pattern[c0:, 12:c0].any() and pattern[6:12, c0:].any()
     blocks = pattern[c0:, c0:].reshape(n_thr, 14, n_thr, 14).any(axis=(1, 3))
     np.testing.assert_array_equal(blocks, np.eye(n_thr, dtype=bool))
-    sig = ctx[16]
+    sig = ctx.signals
     saturated = unsaturated = 0
     for k in np.linspace(0, n - 1, 4).astype(int):
         for boost in (0.0, 50.0):

@@ -24,7 +24,13 @@ from auvtrack.sim.monitors import speed_gradient_channels
 
 
 def numpy_monitors(
-    vehicle: Any, reference: Any, controller: Any, t_log: np.ndarray, x_log: np.ndarray, sig: Any
+    vehicle: Any,
+    reference: Any,
+    controller: Any,
+    t_log: np.ndarray,
+    x_log: np.ndarray,
+    sig: Any,
+    sampled: bool = False,
 ) -> dict[str, np.ndarray]:
     n = t_log.shape[0]
     kp, kv, gam, adapt, sigma = controller.gains.arrays()
@@ -35,7 +41,8 @@ def numpy_monitors(
     }
     phi = np.empty((N_U, 6))
     r_nb = np.empty((3, 3))
-    frozen = adapt == 0.0
+    # a sampled law's U_k are constant between samples: every group is "frozen" there
+    frozen = (adapt == 0.0) | sampled
     for i in range(n):
         t = float(t_log[i])
         ref = reference.derivatives(t)
@@ -71,6 +78,7 @@ def numpy_monitors(
                 float(np.sum(du_phi[frozen] @ ve)),
                 -float(np.sum(sigma[~frozen] * np.einsum("kij,kij->k", du, u)[~frozen])),
                 -float(np.einsum("kji,kjl,kli->", du, gam_inv, u_dot_star)),
+                float(ve @ (sig["tau_cmd"][i] - sig["tau_law"][i])) if sampled else 0.0,
             ]
         )
     return {k: np.asarray(v) for k, v in out.items()}
@@ -91,6 +99,13 @@ CASES = {
         "environment.cable={ base = [40.0, -20.0, 10.0, 0.0, 5.0, 0.0] }",
         "controller.gamma_scale=100.0",
     ],
+    "the law sampled at 50 Hz with a delay": [
+        "duration=3.0",
+        "actuators.mode=static",
+        "controller.rate_hz=50.0",
+        "controller.delay=0.02",
+        "integrator.log_interval=0.01",
+    ],
 }
 
 
@@ -104,10 +119,11 @@ def test_compiled_monitors_equal_numpy_point_by_point(overrides: list[str]) -> N
     checked = []
 
     def both(
-        vehicle: Any, reference: Any, controller: Any, t: Any, x: Any, sig: Any, *a: Any
+        vehicle: Any, reference: Any, controller: Any, t: Any, x: Any, sig: Any, *a: Any,
+        **kw: Any,
     ) -> Any:
-        got = speed_gradient_channels(vehicle, reference, controller, t, x, sig, *a)
-        want = numpy_monitors(vehicle, reference, controller, t, x, sig)
+        got = speed_gradient_channels(vehicle, reference, controller, t, x, sig, *a, **kw)
+        want = numpy_monitors(vehicle, reference, controller, t, x, sig, kw.get("sampled", False))
         for name, ref in want.items():
             scale = np.abs(ref).max(axis=0, keepdims=True) + 1e-300
             have = got[name].data

@@ -19,7 +19,7 @@ from auvtrack.experiments.warmup import PARTS, compile_kernels
 _PROBE = r"""
 import json, sys
 from auvtrack.experiments.scenario import load_scenario, run_scenario
-from auvtrack.sim import integrators, loop, monitors
+from auvtrack.sim import integrators, loop, monitors, sampled
 variants = [
     ["duration=0.2"],
     ["duration=0.2", 'controller.kind="pid"'],
@@ -29,6 +29,9 @@ variants = [
     ["duration=0.2", 'actuators.mode="static"', 'integrator.kind="rk4"',
      "integrator.dt=0.0002", "integrator.log_interval=0.1"],
     ["duration=0.005", 'integrator.kind="reference"', 'integrator.method="Radau"'],
+    ["duration=0.2", "controller.rate_hz=50.0", "controller.delay=0.02"],
+    ["duration=0.2", 'controller.kind="pid"', "controller.rate_hz=100.0",
+     'actuators.mode="static"'],
 ]
 for v in variants:
     spec, _ = load_scenario("paper-case-study", v)
@@ -43,6 +46,8 @@ kernels = {
     "_fd_jacobian": integrators._fd_jacobian,
     "_signals_kernel": monitors._signals_kernel,
     "_speed_gradient_monitor": monitors._speed_gradient_monitor,
+    "segment": sampled.segment,
+    "law_sample": sampled.law_sample,
 }
 out = {}
 for name, k in kernels.items():

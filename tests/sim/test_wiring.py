@@ -43,7 +43,7 @@ def captured() -> tuple[np.ndarray, Any]:
 
 def fresh(t: float, side: float, x: np.ndarray, ctx: Any) -> np.ndarray:
     """x' with the kept functions of time forgotten first."""
-    ctx[13][2][:] = np.nan
+    ctx.ctrl.t_key[:] = np.nan
     out = np.zeros_like(x)
     assert system_rhs(t, side, x, ctx, out)
     return out

@@ -10,7 +10,11 @@ kernel of the loop:
   side, the ``solve_ivp`` backend's Jacobian pattern and finite differences, and the
   monitors, by a run of the reference engine;
 - ``engine``: the fixed-step loop (``rk4_run``: classical, multirate and exponential RK4
-  steps) around the right-hand side compiled by the first part.
+  steps) around the right-hand side compiled by the first part;
+- ``sampled``: the segment driver of digital control (:mod:`auvtrack.sim.sampled`: its
+  compiled segment and the sampled law's evaluation; plain-Python controllers use the same
+  segment), by the case study's law sampled at 100 Hz (about 11 s once ``rk4_run`` is
+  cached).
 
 Every kernel has one signature for all scenarios (the context's layout does not depend on
 the controller, the actuators or the attitude), so the cache serves every run after it
@@ -38,6 +42,7 @@ PARTS: dict[str, list[str]] = {
         "duration=0.01",
     ],
     "engine": ["duration=0.05"],
+    "sampled": ["duration=0.05", "controller.rate_hz=100.0"],
 }
 
 

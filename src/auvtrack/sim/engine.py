@@ -415,7 +415,7 @@ def simulate(
         # the thrusters start in steady state under the thrust the controller asks for
         n_thr = chain.n
         control_signals(t0, t0, x0, ctx, np.zeros(x0.shape[0]))
-        sig0 = ctx[16]
+        sig0 = ctx.signals
         f0 = sig0[SIG_F + B_F_IDEAL * n_thr : SIG_F + (B_F_IDEAL + 1) * n_thr].copy()
         va0 = sig0[SIG_F + B_VA * n_thr : SIG_F + (B_VA + 1) * n_thr].copy()
         x0[-n_thr * N_CHAIN :] = chain.initial_state(f0, va0 if act_inflow else 0.0 * va0, va0)

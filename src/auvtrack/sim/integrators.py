@@ -307,9 +307,9 @@ def _rk4_step(
 def _chain_inputs(ctx: Any, u: np.ndarray) -> None:
     """Copy the chain inputs of the last right-hand-side evaluation: u (3, n) = ideal
     thrust, modelled inflow, true inflow."""
-    sig = ctx[16]
+    sig = ctx.signals
     n_thr = u.shape[1]
-    inflow_known = ctx[0][F_INFLOW] == 1
+    inflow_known = ctx.flags[F_INFLOW] == 1
     for i in range(n_thr):
         u[0, i] = sig[SIG_F + B_F_IDEAL * n_thr + i]
         va = sig[SIG_F + B_VA * n_thr + i]
@@ -336,7 +336,7 @@ def _chain_sweep(
     inputs u(theta) on theta in [0, 1]: the quadratic through (0, u0), (1/2, um), (1, u1)
     or (``quadratic`` False) linear u0 + theta um (um a slope per step). z: the end state;
     z_mid: the state at theta = 1/2; ws (5, nz) and ut (3, n_thr): workspace."""
-    ch, y = ctx[17]
+    ch, y = ctx.chain
     nz = z0.shape[0]
     n_thr = u0.shape[1]
     k = ws[0:4]
@@ -392,7 +392,7 @@ def _mr_step(
     its step. ``ws``: the multirate workspace of :func:`rk4_workspace` (every array of the
     step is a view into it: nothing is allocated)."""
     n = x.shape[0]
-    c0 = ctx[0][F_CHAIN]
+    c0 = ctx.flags[F_CHAIN]
     nz = n - c0
     n_thr = nz // obs.N_CHAIN
     z0 = x[c0:]
@@ -556,7 +556,7 @@ def exponential_arrays(
         ``fallback_split``: multirate steps per recomputed step of h
         (:attr:`ExponentialRK4.fallback_split`).
     """
-    ch = ctx[17][0]
+    ch = ctx.chain.arrays
     n_thr = ch[0].shape[0]
     nc = obs.N_CHAIN
     e_half = np.zeros((n_thr, nc, nc))
@@ -610,9 +610,9 @@ def no_exponential() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 def _etd_inputs(x: np.ndarray, ctx: Any, margin: float, w: np.ndarray) -> bool:
     """The chain inputs w (N_W, n) of the last right-hand-side evaluation, at x; True when
     an armature voltage is above ``margin`` of its limit there."""
-    sig = ctx[16]
-    p = ctx[17][0][0]
-    c0 = ctx[0][F_CHAIN]
+    sig = ctx.signals
+    p = ctx.chain.arrays[0]
+    c0 = ctx.flags[F_CHAIN]
     n_thr = w.shape[1]
     near = False
     for i in range(n_thr):
@@ -683,7 +683,7 @@ def _etd_step(
     the caller takes a multirate step instead).
     """
     e_half, e_full, g, margin = etd
-    c0 = ctx[0][F_CHAIN]
+    c0 = ctx.flags[F_CHAIN]
     nc = obs.N_CHAIN
     n_thr = g.shape[0]
     mg = margin[0]
@@ -1000,7 +1000,7 @@ def jacobian_sparsity(
         return hit[1]
     n = x0.shape[0]
     x0 = np.asarray(x0, dtype=float)
-    c0 = int(ctx[0][F_CHAIN])
+    c0 = int(ctx.flags[F_CHAIN])
     rng = np.random.default_rng(seed)
     pattern = np.zeros((n, n), dtype=np.bool_)
     times = np.linspace(t0, t_end, len(PROBE_SCALES) + 3)[1:-1]

@@ -13,44 +13,50 @@ every signal. The integrators call these
 functions as compiled globals (numba caches them on disk; functions passed as arguments
 would defeat the cache).
 
-``ctx`` is a tuple of arrays with a fixed layout (see :func:`make_context`):
+``ctx`` is a :class:`LoopContext` (a NamedTuple, built by :func:`make_context`), read by
+name everywhere:
 
-=====  ====================================================================
-index  content
-=====  ====================================================================
-0      flags (int64): [attitude (0 Euler, 1 quaternion), controller, known current,
-       known cable, actuator mode, saturation mode, controller knows the inflow, first
-       chain state, controller states, sampled (the law is evaluated at sample instants
-       only and its command held: :mod:`auvtrack.sim.sampled`)]
-1      vehicle parameter schedule (PackedSchedule.arrays)
-2      thrust wrench schedule (the open-loop wrench; with a sampled controller the held
-       command, its constant)
-3      cable wrench schedule
-4, 5   current knot times (n,) and values (n, 3)
-6-9    workspaces p (N_P), tau_t (6), tau_c (6), vc_n (3)
-10     limits (float): [cos of the pitch limit]
-11     reference segment table (breaks, coef, sinp) (guidance.reference)
-12     speed-gradient gains (K_p, K_v, Gamma (17, 6, 6), adapt (17,), sigma (17,))
-13     controller workspaces: reference derivatives (4, 6), known current v_c (6,), and
-       the (t, side) at which ctx[6], ctx[8], ctx[9] and the reference were last
-       evaluated (2,) (nan: not yet)
-14     actuators (B (6, n), B^+ (n, 6), f_max (n,), positions (n, 3), directions (n, 3),
-       K1 (n,), K2 (n,), n_max (n,))
-15     PID gains (K_p, K_i, K_d (6, 6), z_max (6,), K_i^+ (6, 6), [T_t])
-16     signals (see SIG_*): tau_cmd (6), tau_t (6), scale, eta~ (6), saturation deficit
-       tau_cmd - B f_sat (6), then per thruster blocks (n each): f (applied thrust), n
-       (shaft rate), v_a (inflow), and with full thrusters f_ideal, n_ideal, G3 n_ideal,
-       n_r, u_a, saturated
-17     full thruster chains (:meth:`auvtrack.actuators.observer.ChainSetup.arrays`) and
-       their workspace y (N_Y, n) (empty for the other actuator modes)
-18     per group k: 1.0 where Gamma_k is diagonal (the speed-gradient fast path,
-       :func:`auvtrack.control.speed_gradient.gamma_diagonal`)
-19, 20 controller workspaces: vectors (N_VEC_WS, 6) and matrices (N_MAT_WS, 6, 6)
-       (:func:`auvtrack.control.speed_gradient.workspaces`; the PID uses their first rows)
-21     plant workspace (N_PLANT_WS, 6, 6) (:func:`auvtrack.dynamics.model.plant_workspace`)
-22     zeros (n,): the inflow the ideal shaft rate of the full thrusters assumes when the
-       inflow is not known to the controller
-=====  ====================================================================
+=================  ==========================================================================
+field              content
+=================  ==========================================================================
+flags              int64: [attitude (0 Euler, 1 quaternion), controller, known current,
+                   known cable, actuator mode, saturation mode, controller knows the inflow,
+                   first chain state, controller states, sampled (the law is evaluated at
+                   sample instants only and its command held: :mod:`auvtrack.sim.sampled`)]
+vehicle            vehicle parameter schedule (PackedSchedule.arrays)
+thrust             thrust wrench schedule (the open-loop wrench; with a sampled controller
+                   the held command, its constant)
+cable              cable wrench schedule
+current_grid,      current knot times (n,) and values (n, 3)
+current_values
+p, tau_t, tau_c,   workspaces p (N_P), tau_t (6), tau_c (6), vc_n (3)
+vc_n
+limits             [cos of the pitch limit]
+reference          reference segment table (breaks, coef, sinp) (guidance.reference)
+gains              speed-gradient gains (K_p, K_v, Gamma (17, 6, 6), adapt (17,), sigma (17,))
+ctrl               :class:`ControllerWork`: reference derivatives (4, 6), known current v_c
+                   (6,), and the (t, side) at which p, tau_c, vc_n and the reference were
+                   last evaluated (2,) (nan: not yet)
+actuators          :class:`ActuatorArrays`: B (6, n), B^+ (n, 6), f_max (n,), positions and
+                   directions (n, 3), K1, K2, n_max (n,)
+pid_gains          PID gains (K_p, K_i, K_d (6, 6), z_max (6,), K_i^+ (6, 6), [T_t])
+signals            see SIG_*: tau_cmd (6), tau_t (6), scale, eta~ (6), saturation deficit
+                   tau_cmd - B f_sat (6), then per thruster blocks (n each): f (applied
+                   thrust), n (shaft rate), v_a (inflow), and with full thrusters f_ideal,
+                   n_ideal, G3 n_ideal, n_r, u_a, saturated
+chain              :class:`ChainContext`: the full thruster chains
+                   (:meth:`auvtrack.actuators.observer.ChainSetup.arrays`) and their workspace
+                   y (N_Y, n) (empty for the other actuator modes)
+gamma_diag         per group k: 1.0 where Gamma_k is diagonal (the speed-gradient fast path,
+                   :func:`auvtrack.control.speed_gradient.gamma_diagonal`)
+vec_ws, mat_ws     controller workspaces: vectors (N_VEC_WS, 6) and matrices (N_MAT_WS, 6, 6)
+                   (:func:`auvtrack.control.speed_gradient.workspaces`; the PID uses their
+                   first rows)
+plant_ws           plant workspace (N_PLANT_WS, 6, 6)
+                   (:func:`auvtrack.dynamics.model.plant_workspace`)
+va_zero            zeros (n,): the inflow the ideal shaft rate of the full thrusters assumes
+                   when the inflow is not known to the controller
+=================  ==========================================================================
 
 Cost. The right-hand side runs millions of times per run, and its arithmetic is a few
 thousand flops, so what would otherwise dominate is avoided: no allocation (every workspace
@@ -76,7 +82,7 @@ with the PID x = [eta (6), v (6), z (6)]. With full thrusters the chain states
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -132,7 +138,7 @@ FULL = 3
 U_OFFSET = 12
 N_ADAPTIVE = 17 * 36
 
-#: Layout of the signals workspace (ctx[16]); per-thruster blocks follow SIG_F.
+#: Layout of the signals workspace (ctx.signals); per-thruster blocks follow SIG_F.
 SIG_TAU_CMD = 0
 SIG_TAU_T = 6
 SIG_SCALE = 12
@@ -168,6 +174,68 @@ def empty_actuators() -> tuple[np.ndarray, ...]:
     )
 
 
+class ControllerWork(NamedTuple):
+    """The controller's workspaces in the context: the reference and its first three
+    derivatives (4, 6) and the current known to the controller v_c (6,) at the (t, side) of
+    ``t_key`` (2,) (nan: not yet evaluated)."""
+
+    ref: np.ndarray
+    vc_b: np.ndarray
+    t_key: np.ndarray
+
+
+class ActuatorArrays(NamedTuple):
+    """The actuator stage in the context: B (6, n), B^+ (n, 6), f_max (n,), thruster
+    positions and directions (n, 3), K1, K2 and n_max (n,) of the static characteristic."""
+
+    b: np.ndarray
+    b_pinv: np.ndarray
+    f_max: np.ndarray
+    positions: np.ndarray
+    directions: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    n_max: np.ndarray
+
+
+class ChainContext(NamedTuple):
+    """The full thruster chains: their arrays (:meth:`ChainSetup.arrays`) and their output
+    workspace y (N_Y, n)."""
+
+    arrays: tuple[np.ndarray, ...]
+    y: np.ndarray
+
+
+class LoopContext(NamedTuple):
+    """The context of :func:`system_rhs`: every array the loop reads, by name (the table
+    of the module docstring). numba compiles attribute access on it to the same code as a
+    positional one; the kernels read it by name only."""
+
+    flags: np.ndarray
+    vehicle: tuple[np.ndarray, ...]
+    thrust: tuple[np.ndarray, ...]
+    cable: tuple[np.ndarray, ...]
+    current_grid: np.ndarray
+    current_values: np.ndarray
+    p: np.ndarray
+    tau_t: np.ndarray
+    tau_c: np.ndarray
+    vc_n: np.ndarray
+    limits: np.ndarray
+    reference: tuple[np.ndarray, ...]
+    gains: tuple[np.ndarray, ...]
+    ctrl: ControllerWork
+    actuators: ActuatorArrays
+    pid_gains: tuple[np.ndarray, ...]
+    signals: np.ndarray
+    chain: ChainContext
+    gamma_diag: np.ndarray
+    vec_ws: np.ndarray
+    mat_ws: np.ndarray
+    plant_ws: np.ndarray
+    va_zero: np.ndarray
+
+
 def make_context(
     attitude: int,
     vehicle: PackedSchedule,
@@ -189,8 +257,8 @@ def make_context(
     chain: tuple[np.ndarray, ...] | None = None,
     n_ctrl: int = 0,
     sampled: bool = False,
-) -> tuple[Any, ...]:
-    """The ``ctx`` tuple of :func:`system_rhs` (layout in the module docstring)."""
+) -> LoopContext:
+    """The context of :func:`system_rhs` (:class:`LoopContext`; the module docstring)."""
     if reference is None:
         reference = (np.array([0.0, 1.0]), np.zeros((1, 6, 8)), np.zeros((1, 6, 3)))
     if gains is None:
@@ -236,29 +304,34 @@ def make_context(
         ],
         dtype=np.int64,
     )
-    return (
-        flags,
-        vehicle.arrays,
-        thrust.arrays,
-        cable.arrays,
-        current_grid,
-        current_values,
-        np.empty(mdl.N_P),
-        np.empty(6),
-        np.empty(6),
-        np.empty(3),
-        np.array([cos_pitch_limit]),
-        ref,
-        gains,
-        (np.zeros((4, 6)), np.zeros(6), np.full(2, np.nan)),
-        act,
-        tuple(np.ascontiguousarray(a, dtype=float) for a in pid_gains),
-        np.zeros(n_signals(n_thr)),
-        (tuple(np.ascontiguousarray(a, dtype=float) for a in chain), np.zeros((obs.N_Y, n_thr))),
-        sg.gamma_diagonal(gains[2]),
-        *sg.workspaces(),
-        mdl.plant_workspace(),
-        np.zeros(n_thr),
+    vec_ws, mat_ws = sg.workspaces()
+    return LoopContext(
+        flags=flags,
+        vehicle=vehicle.arrays,
+        thrust=thrust.arrays,
+        cable=cable.arrays,
+        current_grid=current_grid,
+        current_values=current_values,
+        p=np.empty(mdl.N_P),
+        tau_t=np.empty(6),
+        tau_c=np.empty(6),
+        vc_n=np.empty(3),
+        limits=np.array([cos_pitch_limit]),
+        reference=ref,
+        gains=gains,
+        ctrl=ControllerWork(np.zeros((4, 6)), np.zeros(6), np.full(2, np.nan)),
+        actuators=ActuatorArrays(*act),
+        pid_gains=tuple(np.ascontiguousarray(a, dtype=float) for a in pid_gains),
+        signals=np.zeros(n_signals(n_thr)),
+        chain=ChainContext(
+            tuple(np.ascontiguousarray(a, dtype=float) for a in chain),
+            np.zeros((obs.N_Y, n_thr)),
+        ),
+        gamma_diag=sg.gamma_diagonal(gains[2]),
+        vec_ws=vec_ws,
+        mat_ws=mat_ws,
+        plant_ws=mdl.plant_workspace(),
+        va_zero=np.zeros(n_thr),
     )
 
 
@@ -360,7 +433,7 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
     Every array is taken out of ctx first, in one block before the first call, and the
     compiled kernels are called from here, not from inlined helpers that take arrays; the
     inlined helpers below call nothing that is not inlined (module docstring, "Cost")."""
-    flags = ctx[0]
+    flags = ctx.flags
     attitude, ctrl, mode = flags[F_ATTITUDE], flags[F_CONTROLLER], flags[F_ACTUATOR]
     known_current, known_cable = flags[F_KNOWN_CURRENT] == 1, flags[F_KNOWN_CABLE] == 1
     sat_mode, inflow_known = flags[F_SATURATION], flags[F_INFLOW] == 1
@@ -368,16 +441,20 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
     # a compiled law sampled at its rate: evaluated at the sample instants only (the driver
     # clears the flag for that call), tau_cmd held between them, its state constant
     sampled = flags[F_SAMPLED] == 1
-    vs, ts, cs, cgrid, cvals = ctx[1], ctx[2], ctx[3], ctx[4], ctx[5]
-    ws_p, tau_t, tau_c, vc_n = ctx[6], ctx[7], ctx[8], ctx[9]
-    br, coef, sinp = ctx[11]
-    kp, kv, gamma, adapt, sigma = ctx[12]
-    eta_r, vc_b, t_key = ctx[13]
-    b, b_pinv, f_max, pos, dirs, k1, k2, n_max = ctx[14]
-    pg = ctx[15]
-    sig = ctx[16]
-    ch, y = ctx[17]
-    gamma_diag, vec, mat, pws, va_zero = ctx[18], ctx[19], ctx[20], ctx[21], ctx[22]
+    vs, ts, cs = ctx.vehicle, ctx.thrust, ctx.cable
+    cgrid, cvals = ctx.current_grid, ctx.current_values
+    ws_p, tau_t, tau_c, vc_n = ctx.p, ctx.tau_t, ctx.tau_c, ctx.vc_n
+    br, coef, sinp = ctx.reference
+    kp, kv, gamma, adapt, sigma = ctx.gains
+    eta_r, vc_b, t_key = ctx.ctrl.ref, ctx.ctrl.vc_b, ctx.ctrl.t_key
+    act = ctx.actuators
+    b, b_pinv, f_max, pos, dirs = act.b, act.b_pinv, act.f_max, act.positions, act.directions
+    k1, k2, n_max = act.k1, act.k2, act.n_max
+    pg = ctx.pid_gains
+    sig = ctx.signals
+    ch, y = ctx.chain.arrays, ctx.chain.y
+    gamma_diag, vec, mat = ctx.gamma_diag, ctx.vec_ws, ctx.mat_ws
+    pws, va_zero = ctx.plant_ws, ctx.va_zero
     n_thr = f_max.shape[0]
 
     # the functions of time first (inlined, no call), so that their tables are dead before
@@ -496,6 +573,6 @@ def system_rhs(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) 
 @njit(cache=True)
 def system_check(x: np.ndarray, ctx: Any) -> int:
     """Called after every accepted step: a non-zero status stops the run."""
-    if ctx[0][F_ATTITUDE] == EULER and abs(math.cos(x[4])) < ctx[10][0]:
+    if ctx.flags[F_ATTITUDE] == EULER and abs(math.cos(x[4])) < ctx.limits[0]:
         return SINGULAR_ATTITUDE
     return OK

@@ -110,11 +110,11 @@ def _signals_kernel(
     it first; :mod:`auvtrack.sim.sampled`). A sampled compiled law (the loop's ``sampled``
     flag) is also evaluated at each point, its command (what it would command in
     continuous time, with its state as held) into wrenches[:, 4]."""
-    sig = ctx[16]
-    flags = ctx[0]
+    sig = ctx.signals
+    flags = ctx.flags
     n_thr = blocks.shape[2]
     scratch = np.empty(x_log.shape[1])
-    p0 = ctx[2][0]
+    p0 = ctx.thrust[0]
     for i in range(t_log.shape[0]):
         t = t_log[i]
         if held.shape[0] > 0:
@@ -130,9 +130,9 @@ def _signals_kernel(
         for a in range(6):
             wrenches[i, 0, a] = sig[SIG_TAU_CMD + a]
             wrenches[i, 1, a] = sig[SIG_TAU_T + a]
-            wrenches[i, 2, a] = ctx[8][a]
+            wrenches[i, 2, a] = ctx.tau_c[a]
         for a in range(3):
-            wrenches[i, 3, a] = ctx[9][a]
+            wrenches[i, 3, a] = ctx.vc_n[a]
         scale[i] = sig[SIG_SCALE]
         for b in range(N_BLOCKS):
             for j in range(n_thr):
@@ -143,7 +143,7 @@ def _signals(
     ctx: Any, t_log: np.ndarray, x_log: np.ndarray, held: np.ndarray | None = None
 ) -> dict[str, np.ndarray]:
     n = t_log.shape[0]
-    n_thr = ctx[14][2].shape[0]
+    n_thr = ctx.actuators.f_max.shape[0]
     wrenches = np.zeros((n, 5, 6))
     scale = np.empty(n)
     blocks = np.empty((n, N_BLOCKS, n_thr))

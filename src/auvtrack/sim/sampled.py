@@ -83,7 +83,7 @@ def law_sample(
     U_k: its command into ``meas`` (after the thruster blocks) and its state derivative kept
     there for the next sample. The loop's ``sampled`` flag is cleared for that evaluation
     only."""
-    flags = ctx[0]
+    flags = ctx.flags
     nc = flags[F_N_CTRL]
     base = meas.shape[0] - 6 - nc
     for i in range(nc):
@@ -91,7 +91,7 @@ def law_sample(
     flags[F_SAMPLED] = 0
     control_signals(t, t, x, ctx, scratch)
     flags[F_SAMPLED] = 1
-    sig = ctx[16]
+    sig = ctx.signals
     for i in range(6):
         meas[base + i] = sig[SIG_TAU_CMD + i]
     for i in range(nc):
@@ -135,10 +135,10 @@ def segment(
         x = work[0]
         t = t_final if end == n_steps else t0 + end * dt
         control_signals(t, t, x, ctx, work[3])
-        sig = ctx[16]
-        eta_r = ctx[13][0]
-        held = ctx[2][0]
-        n_thr = (meas.shape[0] - M_F - 6 - ctx[0][F_N_CTRL]) // 2
+        sig = ctx.signals
+        eta_r = ctx.ctrl.ref
+        held = ctx.thrust[0]
+        n_thr = (meas.shape[0] - M_F - 6 - ctx.flags[F_N_CTRL]) // 2
         for i in range(6):
             meas[M_ETA + i] = x[i]
             meas[M_NU + i] = x[6 + i]
@@ -224,7 +224,7 @@ class SampledDriver:
         seed: int,
         f_max: np.ndarray,
     ) -> None:
-        ts = ctx[2]
+        ts = ctx.thrust
         if ts[1].shape[0] != 0:
             raise ConfigError(
                 "a sampled controller and an open-loop thrust schedule cannot be combined",
@@ -251,7 +251,7 @@ class SampledDriver:
         self.n_thr = n_thr
         # the measurement: read-only views on one flat buffer that segment() refills
         self.law = isinstance(ctrl, Sampled)
-        n_ctrl = int(ctx[0][F_N_CTRL]) if self.law else 0
+        n_ctrl = int(ctx.flags[F_N_CTRL]) if self.law else 0
         self.buf = np.zeros(measurement_size(n_thr, n_ctrl))
         self.law_at = M_F + 2 * n_thr  # the sampled law's command in buf
         self.obj: Any = _LawOutput(self) if self.law else ctrl.obj  # type: ignore[union-attr]
