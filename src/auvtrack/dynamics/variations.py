@@ -32,11 +32,22 @@ Every change compiles exactly to the terms of :mod:`auvtrack.dynamics.schedules`
 masses are exact because inertia about the body origin, I_o = I_g - m S(r_g)^2, is
 quadratic in the position of the moving mass: the quadratic part becomes ``power = 2``
 terms (or, for sums of sines, products expanded into sines of sums and differences).
+
+Checks before a run (docs/model.md, "What is checked before a run"): every number of a
+variation is finite; :func:`time_problem` finds a time outside a run's span;
+:func:`range_problem` finds a set of variations that can take the vehicle to an impossible
+parameter (mass <= 0, negative displaced volume, an inertia about the CoG, added mass, total
+M or damping that is no longer definite) at some time, over the whole range each variation
+can take (the stated bounds of the random kinds, not one draw).
 """
 
 from __future__ import annotations
 
+import functools
+import itertools
 import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Annotated, Literal
 
 import numpy as np
@@ -52,8 +63,10 @@ from auvtrack.dynamics.schedules import (
     random_jump_levels,
     random_smooth_modes,
 )
-from auvtrack.dynamics.spec import VehicleSpec
+from auvtrack.dynamics.spec import SYMMETRY_RTOL, VehicleSpec
 from auvtrack.io.config import Frozen, check_finite
+
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 
 Parameter = Literal[
     "mass",
@@ -82,7 +95,8 @@ Number = float | list[float] | list[list[float]] | list[list[list[float]]]
 
 def _check_shape(parameter: str, value: Number, what: str) -> None:
     check_finite(value, what)
-    shape = np.shape(np.asarray(value, dtype=float))
+    arr = np.asarray(value, dtype=float)
+    shape = np.shape(arr)
     allowed = _SHAPES[parameter]
     if shape not in allowed:
         names = " or ".join("scalar" if s == () else "x".join(map(str, s)) for s in allowed)
@@ -90,6 +104,14 @@ def _check_shape(parameter: str, value: Number, what: str) -> None:
             f"{what} of parameter '{parameter}' must have shape {names}, got "
             f"{'scalar' if shape == () else 'x'.join(map(str, shape))}"
         )
+    if parameter in ("inertia", "added_mass") and arr.ndim == 2:
+        # inertia and added mass are symmetric (the vehicle file's rule): a change must be too
+        asym = float(np.max(np.abs(arr - arr.T)))
+        if asym > SYMMETRY_RTOL * max(float(np.max(np.abs(arr))), 1e-300):
+            raise ValueError(
+                f"{what} of parameter '{parameter}' must be symmetric (largest |A - A^T| = "
+                f"{asym:.3g})"
+            )
 
 
 class ParameterSchedule(Frozen):
@@ -98,17 +120,17 @@ class ParameterSchedule(Frozen):
     parameter: Parameter
     kind: Literal["constant", "jumps", "periodic", "ramp", "random_jumps", "random_smooth"]
     delta: Number | None = None
-    times: list[float] | None = None
+    times: list[FiniteFloat] | None = None
     deltas: list[Number] | None = None
-    start: float | None = None
-    stop: float | None = None
-    end: float | None = None
-    frequency_hz: float | None = Field(default=None, gt=0.0)
-    phase: float = 0.0
-    interval: float | None = Field(default=None, gt=0.0)
-    bandwidth_hz: float | None = Field(default=None, gt=0.0)
+    start: float | None = Field(default=None, allow_inf_nan=False)
+    stop: float | None = Field(default=None, allow_inf_nan=False)
+    end: float | None = Field(default=None, allow_inf_nan=False)
+    frequency_hz: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
+    phase: float = Field(default=0.0, allow_inf_nan=False)
+    interval: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
+    bandwidth_hz: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
     n_modes: int = Field(default=6, ge=1, le=32)
-    position: tuple[float, float, float] | None = None
+    position: tuple[FiniteFloat, FiniteFloat, FiniteFloat] | None = None
 
     @model_validator(mode="after")
     def _fields_for_kind(self) -> ParameterSchedule:
@@ -166,15 +188,15 @@ class WrenchChange(Frozen):
 
     kind: Literal["constant", "jumps", "periodic", "ramp", "random_jumps", "random_smooth"]
     delta: tuple[float, float, float, float, float, float] | None = None
-    times: list[float] | None = None
+    times: list[FiniteFloat] | None = None
     deltas: list[tuple[float, float, float, float, float, float]] | None = None
-    start: float | None = None
-    stop: float | None = None
-    end: float | None = None
-    frequency_hz: float | None = Field(default=None, gt=0.0)
-    phase: float = 0.0
-    interval: float | None = Field(default=None, gt=0.0)
-    bandwidth_hz: float | None = Field(default=None, gt=0.0)
+    start: float | None = Field(default=None, allow_inf_nan=False)
+    stop: float | None = Field(default=None, allow_inf_nan=False)
+    end: float | None = Field(default=None, allow_inf_nan=False)
+    frequency_hz: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
+    phase: float = Field(default=0.0, allow_inf_nan=False)
+    interval: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
+    bandwidth_hz: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
     n_modes: int = Field(default=6, ge=1, le=32)
 
     @model_validator(mode="after")
@@ -195,10 +217,10 @@ class SamplePickup(Frozen):
     inside a sealed container or the hull)."""
 
     kind: Literal["sample_pickup"] = "sample_pickup"
-    time: float
-    mass: float = Field(gt=0.0)
+    time: float = Field(allow_inf_nan=False)
+    mass: float = Field(gt=0.0, allow_inf_nan=False)
     position: tuple[float, float, float]
-    volume: float = Field(default=0.0, ge=0.0)
+    volume: float = Field(default=0.0, ge=0.0, allow_inf_nan=False)
 
     @field_validator("position")
     @classmethod
@@ -215,13 +237,13 @@ class Sloshing(Frozen):
     comes to rest at its mean position (CoG and inertia continuous)."""
 
     kind: Literal["sloshing"] = "sloshing"
-    start: float
-    stop: float
-    mass: float = Field(gt=0.0)
+    start: float = Field(allow_inf_nan=False)
+    stop: float = Field(allow_inf_nan=False)
+    mass: float = Field(gt=0.0, allow_inf_nan=False)
     position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
-    amplitude: float = Field(gt=0.0)
-    frequency_hz: float = Field(gt=0.0)
+    amplitude: float = Field(gt=0.0, allow_inf_nan=False)
+    frequency_hz: float = Field(gt=0.0, allow_inf_nan=False)
 
     @model_validator(mode="after")
     def _check(self) -> Sloshing:
@@ -509,3 +531,416 @@ def compile_variations(
         else:  # pragma: no cover - guarded by the type
             raise TypeError(f"not a variation: {var!r}")
     return terms
+
+
+# --------------------------------------------------------------------------------------
+# Checks before a run: times, and the range of the parameters
+# --------------------------------------------------------------------------------------
+
+
+def variation_times(
+    var: ParameterSchedule | WrenchChange | SamplePickup | Sloshing,
+) -> list[tuple[tuple[str | int, ...], float]]:
+    """The instants a variation names [s], each with its field (``("times", 2)``,
+    ``("start",)``), in the order of the fields."""
+    if isinstance(var, SamplePickup):
+        return [(("time",), var.time)]
+    if isinstance(var, Sloshing):
+        return [(("start",), var.start), (("stop",), var.stop)]
+    out: list[tuple[tuple[str | int, ...], float]] = [
+        ((name,), float(getattr(var, name)))
+        for name in ("start", "stop", "end")
+        if getattr(var, name) is not None
+    ]
+    out += [(("times", k), float(t)) for k, t in enumerate(var.times or ())]
+    return out
+
+
+def time_problem(
+    var: ParameterSchedule | WrenchChange | SamplePickup | Sloshing, t_start: float, t_end: float
+) -> tuple[tuple[str | int, ...], float, str] | None:
+    """The first time of ``var`` that is not finite or lies outside the run [t_start,
+    t_end] [s], as (field, value, problem), or None. A sloshing's effective stop (its stop
+    rounded to whole periods, :attr:`Sloshing.effective_stop`) must lie in the run too."""
+    for loc, t in variation_times(var):
+        if not math.isfinite(t):
+            return loc, t, "must be a finite time [s]"
+        if not t_start <= t <= t_end:
+            where = "before the start" if t < t_start else "after the end"
+            return (
+                loc,
+                t,
+                f"t = {t:g} s lies {where} of the run [{t_start:g}, {t_end:g}] s: it could not "
+                "take effect",
+            )
+    if isinstance(var, Sloshing) and var.effective_stop > t_end:
+        return (
+            ("stop",),
+            var.stop,
+            f"the sloshing stops at {var.effective_stop:.6g} s (stop {var.stop:g} s rounded to "
+            f"a whole number of periods of {1.0 / var.frequency_hz:g} s, so that the liquid "
+            f"comes to rest at its mean position), after the end of the run ({t_end:g} s)",
+        )
+    return None
+
+
+#: Vertex combinations enumerated per interval of time by :func:`range_problem`; beyond,
+#: Weyl's inequality bounds the smallest eigenvalues instead.
+MAX_VERTEX_COMBINATIONS = 4096
+#: Sub-intervals of the tangent polygon that holds the curve f -> (f, f^2) of a moving mass;
+#: where its vertices break a rule, :func:`range_problem` tries again with
+#: :data:`_FINE_PIECES` before reporting.
+_PARABOLA_PIECES = 8
+_FINE_PIECES = 64
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """On [t_from, t_to) the packed change of one variation lies in the convex hull of
+    ``points`` (k, N_P) or, for a moving mass, on the curve lin f + quad f^2, f in [lo, hi]
+    (``curve``, enclosed by :func:`_hull`); ``exact``: it takes each vertex value (not only
+    a bound)."""
+
+    t_from: float
+    t_to: float
+    exact: bool
+    points: np.ndarray | None = None
+    curve: tuple[np.ndarray, np.ndarray | None, float, float] | None = None
+
+    def vertices(self, pieces: int = _PARABOLA_PIECES) -> np.ndarray:
+        if self.points is not None:
+            return self.points
+        assert self.curve is not None
+        return _hull(*self.curve, pieces=pieces)
+
+
+def _dense(delta: dict[int, float]) -> np.ndarray:
+    out = np.zeros(mdl.N_P)
+    for i, v in delta.items():
+        out[i] = v
+    return out
+
+
+def _hull(
+    lin: np.ndarray, quad: np.ndarray | None, lo: float, hi: float, pieces: int = _PARABOLA_PIECES
+) -> np.ndarray:
+    """Vertices of a polygon that holds {lin f + quad f^2 : lo <= f <= hi}.
+
+    The region under the chord and above the parabola g = f^2 is held by the polygon of the
+    chord and the tangents at ``pieces + 1`` evenly spaced nodes f_i: its vertices are the
+    two ends and the tangents' intersections ((f_i + f_{i+1}) / 2, f_i f_{i+1}), where g is
+    (hi - lo)^2 / (4 pieces^2) below f^2.
+    """
+    if quad is None:
+        return np.array([lin * lo, lin * hi])
+    nodes = np.linspace(lo, hi, pieces + 1)
+    f = np.concatenate([[lo], 0.5 * (nodes[:-1] + nodes[1:]), [hi]])
+    g = np.concatenate([[lo * lo], nodes[:-1] * nodes[1:], [hi * hi]])
+    return f[:, None] * lin[None, :] + g[:, None] * quad[None, :]
+
+
+def _pieces(
+    var: ParameterSchedule | SamplePickup | Sloshing, spec: VehicleSpec, p0: np.ndarray
+) -> list[_Piece]:
+    """Where in time a variation changes the packed vector, and the hull of the change.
+
+    Outside its pieces a variation changes nothing. Periodic and random kinds take their
+    whole stated range (f in [-1, 1]; a random level or sum of sines is bounded by |delta|
+    by construction), whatever their seed.
+    """
+    if isinstance(var, SamplePickup):
+        delta = _dense(_pickup_terms(var, spec)[0].delta)
+        return [_Piece(var.time, INF, True, points=delta[None])]
+    if isinstance(var, Sloshing):
+        a = var.amplitude * np.asarray(var.direction, dtype=float)
+        m_lin, m_quad = _moving_mass_parts(var.mass, np.asarray(var.position, dtype=float), a)
+        return [_Piece(var.start, var.effective_stop, False, curve=(m_lin, m_quad, -1.0, 1.0))]
+    target = _Target(var, spec, p0)
+    first = var.delta if var.delta is not None else (var.deltas or [0.0])[0]
+    zero = np.zeros_like(np.asarray(first, dtype=float))
+    if var.kind == "constant":
+        t_on = -INF if var.start is None else var.start
+        full = target.exact(zero, np.asarray(var.delta, dtype=float))
+        return [_Piece(t_on, INF, True, points=full[None])]
+    if var.kind == "jumps":
+        assert var.times is not None and var.deltas is not None
+        offsets = np.cumsum([np.asarray(d, dtype=float) for d in var.deltas], axis=0)
+        ends = [*var.times[1:], INF]
+        return [
+            _Piece(t, e, True, points=target.exact(zero, off)[None])
+            for t, e, off in zip(var.times, ends, offsets, strict=True)
+        ]
+    delta = np.asarray(var.delta, dtype=float)
+    lin = target.linear(delta)
+    quad = target.quadratic(delta)
+    if var.kind == "ramp":
+        assert var.start is not None and var.end is not None
+        full = lin if quad is None else lin + quad
+        return [
+            _Piece(var.start, var.end, quad is None, curve=(lin, quad, 0.0, 1.0)),
+            _Piece(var.end, INF, True, points=full[None]),
+        ]
+    t_on = -INF if var.start is None else var.start
+    t_off = INF if var.stop is None else var.stop
+    return [_Piece(t_on, t_off, False, curve=(lin, quad, -1.0, 1.0))]
+
+
+def _skews(h: np.ndarray) -> np.ndarray:
+    """S(h) of each row of h (n, 3): (n, 3, 3)."""
+    s = np.zeros((h.shape[0], 3, 3))
+    s[:, 0, 1], s[:, 0, 2], s[:, 1, 2] = -h[:, 2], h[:, 1], -h[:, 0]
+    s[:, 1, 0], s[:, 2, 0], s[:, 2, 1] = h[:, 2], -h[:, 1], h[:, 0]
+    return s
+
+
+def _rigid_body(p: np.ndarray) -> np.ndarray:
+    """M_RB = [[m I, -S(h)], [S(h), I_o]] of each row of p (n, N_P): (n, 6, 6), linear in p."""
+    n = p.shape[0]
+    out = np.zeros((n, 6, 6))
+    s = _skews(p[:, mdl.P_H : mdl.P_H + 3])
+    for i in range(3):
+        out[:, i, i] = p[:, mdl.P_M]
+    out[:, :3, 3:] = -s
+    out[:, 3:, :3] = s
+    out[:, 3:, 3:] = p[:, mdl.P_IO : mdl.P_IO + 9].reshape(n, 3, 3)
+    return out
+
+
+def _block(p: np.ndarray, base: int) -> np.ndarray:
+    return p[:, base : base + 36].reshape(p.shape[0], 6, 6)
+
+
+def _min_eig(a: np.ndarray) -> np.ndarray:
+    """Smallest eigenvalue of the symmetric part of each of a (n, k, k)."""
+    return np.linalg.eigvalsh(0.5 * (a + np.swapaxes(a, 1, 2)))[:, 0]
+
+
+def _inertia_cg(p: np.ndarray) -> np.ndarray:
+    """Smallest eigenvalue of I_g = I_o + S(h)^2 / m (m > 0): the Schur complement of m I in
+    M_RB, so M_RB > 0 if and only if m > 0 and I_g > 0."""
+    n = p.shape[0]
+    s = _skews(p[:, mdl.P_H : mdl.P_H + 3])
+    i_g = p[:, mdl.P_IO : mdl.P_IO + 9].reshape(n, 3, 3) + s @ s / p[:, mdl.P_M, None, None]
+    return _min_eig(i_g)
+
+
+@dataclass(frozen=True)
+class _Rule:
+    """One condition on the packed vector: ``matrix(p)`` (n, k, k), linear in p, must stay
+    positive definite (``strict``) or semi-definite (to 1e-12 of its largest entry).
+    ``value(p)`` (n,) is the quantity reported (the smallest eigenvalue of ``matrix`` when
+    None); a rule is convex in p, so holding at the vertices of a hull it holds inside."""
+
+    what: str
+    unit: str
+    matrix: Callable[[np.ndarray], np.ndarray]
+    strict: bool
+    must: str
+    value: Callable[[np.ndarray], np.ndarray] | None = None
+    scalar: bool = False
+
+
+def _rules(rho_g: float) -> list[_Rule]:
+    rules = [
+        _Rule("the mass", "kg", lambda p: p[:, mdl.P_M, None, None], True, "> 0", scalar=True),
+        _Rule(
+            "the displaced volume",
+            "m^3",
+            lambda p: p[:, mdl.P_B, None, None] / rho_g,
+            False,
+            ">= 0",
+            scalar=True,
+        ),
+        _Rule(
+            "the inertia about the centre of gravity",
+            "kg m^2",
+            _rigid_body,
+            True,
+            "positive definite",
+            _inertia_cg,
+        ),
+        _Rule(
+            "the added mass M_A",
+            "",
+            lambda p: _block(p, mdl.P_MA),
+            False,
+            "positive semi-definite",
+        ),
+        _Rule(
+            "the mass matrix M = M_RB + M_A",
+            "",
+            lambda p: _rigid_body(p) + _block(p, mdl.P_MA),
+            True,
+            "positive definite",
+        ),
+        _Rule(
+            "the linear damping D_l",
+            "",
+            lambda p: _block(p, mdl.P_DL),
+            False,
+            "dissipative (v^T D_l v >= 0 for every v)",
+        ),
+    ]
+    for i in range(6):
+        rules.append(
+            _Rule(
+                f"the quadratic damping D_q{i + 1}",
+                "",
+                functools.partial(_block, base=mdl.P_DQ + 36 * i),
+                False,
+                f"dissipative (v^T D_q{i + 1} v >= 0 for every v)",
+            )
+        )
+    return rules
+
+
+def _values(rule: _Rule, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(reported value, margin) of each row of p: a row breaks the rule where margin < 0."""
+    mat = rule.matrix(p)
+    eig = mat[:, 0, 0] if rule.scalar else _min_eig(mat)
+    value = eig if rule.value is None else rule.value(p)
+    if rule.strict:
+        return value, np.where(value > 0.0, 1.0, -1.0)
+    scale = np.max(np.abs(mat.reshape(mat.shape[0], -1)), axis=1)
+    return value, eig + 1e-12 * scale
+
+
+def _fmt(rule: _Rule, v: float) -> str:
+    unit = f" {rule.unit}" if rule.unit else ""
+    return f"{v:.6g}{unit}" if rule.scalar else f"smallest eigenvalue {v:.6g}{unit}"
+
+
+def _when(a: float, b: float) -> str:
+    if a == -INF and b == INF:
+        return "at all times"
+    if a == -INF:
+        return f"for t < {b:g} s"
+    if b == INF:
+        return f"for t >= {a:g} s"
+    return f"for t in [{a:g}, {b:g}) s"
+
+
+def _names(keys: list[str]) -> str:
+    return keys[0] if len(keys) == 1 else f"{', '.join(keys[:-1])} and {keys[-1]}"
+
+
+def _broken(
+    p0: np.ndarray, rules: list[_Rule], active: list[tuple[int, _Piece]], pieces: int
+) -> tuple[_Rule, float, float] | None:
+    """(rule, value, nominal value) of the first rule broken at a combination of the
+    vertices of the active pieces (the hulls of moving masses in ``pieces`` parts)."""
+    pts = p0[None, :]
+    for _, pc in active:
+        vertices = pc.vertices(pieces)
+        pts = (pts[:, None, :] + vertices[None, :, :]).reshape(-1, mdl.N_P)
+    for rule in rules:
+        value, margin = _values(rule, pts)
+        j = int(np.argmin(margin))
+        if margin[j] < 0.0:
+            return rule, float(value[j]), float(_values(rule, p0[None, :])[0][0])
+    return None
+
+
+def _interval_problem(
+    p0: np.ndarray,
+    rules: list[_Rule],
+    active: list[tuple[int, _Piece]],
+    keys: Sequence[str],
+    when: str,
+) -> str | None:
+    """What breaks a rule for some p in p0 + sum of the hulls of the active pieces."""
+    names = _names([keys[i] for i, _ in active])
+    exact = all(pc.exact for _, pc in active)
+    count = math.prod(pc.vertices().shape[0] for _, pc in active)
+    if count <= MAX_VERTEX_COMBINATIONS:
+        found = _broken(p0, rules, active, _PARABOLA_PIECES)
+        fine = math.prod(pc.vertices(_FINE_PIECES).shape[0] for _, pc in active)
+        if found is not None and fine != count and fine <= MAX_VERTEX_COMBINATIONS:
+            found = _broken(p0, rules, active, _FINE_PIECES)  # a tighter hull
+        if found is None:
+            return None
+        rule, value, nominal = found
+        verb = "becomes" if exact else "can become"
+        ranges = "its range" if len(active) == 1 else "their ranges"
+        how = "" if exact else f" at the extremes of {ranges}"
+        state = _fmt(rule, value) if rule.scalar else f"indefinite ({_fmt(rule, value)})"
+        return (
+            f"{rule.what} {verb} {state} {when}, under {names}{how} (nominal "
+            f"{_fmt(rule, nominal)}): it must stay {rule.must}"
+        )
+    # too many combinations: Weyl's inequality lambda_min(A + B) >= lambda_min(A) +
+    # lambda_min(B) on each rule's matrix (linear in p; for the inertia, M_RB)
+    for rule in rules:
+        bound = 0.0
+        for vertices in [p0[None, :], *(pc.vertices() for _, pc in active)]:
+            mat = rule.matrix(vertices)
+            bound += float(np.min(mat[:, 0, 0] if rule.scalar else _min_eig(mat)))
+        if bound <= 0.0 if rule.strict else bound < 0.0:
+            of = " of M_RB" if rule.value is not None else ""
+            return (
+                f"{rule.what} may not stay {rule.must} {when}, under {names} at the extremes "
+                f"of their ranges: over the {count} combinations of their extremes Weyl's "
+                f"inequality bounds the smallest eigenvalue{of} by {bound:.6g} only"
+            )
+    return None
+
+
+def _first_problem(
+    p0: np.ndarray, rules: list[_Rule], pieces: list[list[_Piece]], keys: Sequence[str]
+) -> str | None:
+    edges = sorted({t for ps in pieces for pc in ps for t in (pc.t_from, pc.t_to)} - {-INF, INF})
+    bounds = [-INF, *edges, INF]
+    for a, b in itertools.pairwise(bounds):
+        active = [(i, pc) for i, ps in enumerate(pieces) for pc in ps if pc.t_from <= a < pc.t_to]
+        if not active:
+            continue
+        problem = _interval_problem(p0, rules, active, keys, _when(a, b))
+        if problem is not None:
+            return problem
+    return None
+
+
+def range_problem(
+    spec: VehicleSpec,
+    p0: np.ndarray,
+    variations: Sequence[ParameterSchedule | SamplePickup | Sloshing],
+    keys: Sequence[str],
+) -> tuple[int, str] | None:
+    """The first variation that can take the vehicle to an impossible parameter, with the
+    problem, or None.
+
+    Over each interval of time where the same variations act, the packed vector p lies in
+    p0 plus the sum of their hulls (:func:`_pieces`; exact for constants, jumps and pickups,
+    a polygon around a moving mass's quadratic terms); every rule is convex in p (M_RB is
+    positive definite if and only if m > 0 and the inertia about the CoG I_g > 0), so the
+    rules are checked at every combination of the hulls' vertices: mass > 0, displaced volume
+    >= 0, I_g > 0, M_A >= 0, M = M_RB + M_A > 0, D_l and each D_qi dissipative. Beyond
+    :data:`MAX_VERTEX_COMBINATIONS` combinations Weyl's inequality bounds each rule instead.
+    The bound is sound (a vehicle it passes never reaches an impossible parameter) and, for
+    variations that act together, conservative: their extremes are combined whether or not
+    they coincide.
+
+    Returns
+    -------
+    (index, problem) : (int, str) or None
+        ``index``: the first k such that ``variations[: k + 1]`` can break a rule (named by
+        ``keys``, one per variation, in the problem).
+    """
+    rho_g = spec.hydrostatics.fluid_density * spec.hydrostatics.gravity
+    rules = _rules(rho_g)
+    pieces = [_pieces(v, spec, p0) for v in variations]
+    if _first_problem(p0, rules, pieces, keys) is None:
+        return None
+    for k in range(len(variations)):
+        problem = _first_problem(p0, rules, pieces[: k + 1], keys)
+        if problem is not None:
+            return k, problem
+    return None  # pragma: no cover - the whole set failed, so some prefix does
+
+
+def blamed_field(var: ParameterSchedule | SamplePickup | Sloshing) -> str:
+    """The field of ``var`` an impossible range is reported at: ``delta`` or ``deltas`` of
+    a schedule, ``mass`` of an event."""
+    if isinstance(var, ParameterSchedule):
+        return "deltas" if var.kind == "jumps" else "delta"
+    return "mass"

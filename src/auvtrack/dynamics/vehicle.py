@@ -178,12 +178,40 @@ class Vehicle:
 
         Random schedules draw from ``numpy.random.SeedSequence(seed)`` spawned once per
         variation (in order), so a vehicle is reproducible from (variations, seed).
+
+        Raises
+        ------
+        ConfigError
+            For a negative ``seed`` (key ``seed``), or variations that can take a parameter
+            out of what is physical at some time, over the whole range each can take
+            (:func:`auvtrack.dynamics.variations.range_problem`: mass <= 0, negative
+            displaced volume, an inertia about the CoG, added mass, M or damping no longer
+            definite); the key names the first variation that does, by its index among the
+            vehicle's variations (``variations[2].delta``), and the message the parameter,
+            the value it can reach, when, and the variations acting then.
         """
-        from auvtrack.dynamics.variations import compile_variations
+        from auvtrack.dynamics.variations import blamed_field, compile_variations, range_problem
 
         all_vars = self.variations + tuple(variations)
         s = self.seed if seed is None else seed
+        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
+            raise ConfigError(
+                "a seed must be an integer >= 0 (numpy.random.SeedSequence takes no other)",
+                key="seed",
+                value=s,
+            )
         p0 = pack_spec(self.spec)
+        if variations:  # a re-seed only: the ranges do not depend on the seed
+            keys = [f"variations[{i}]" for i in range(len(all_vars))]
+            found = range_problem(self.spec, p0, all_vars, keys)
+            if found is not None:
+                k, problem = found
+                field_name = blamed_field(all_vars[k])
+                raise ConfigError(
+                    f"vehicle '{self.name}': {problem}",
+                    key=f"{keys[k]}.{field_name}",
+                    value=getattr(all_vars[k], field_name),
+                )
         terms = compile_variations(self.spec, p0, all_vars, s)
         return Vehicle(
             spec=self.spec,
