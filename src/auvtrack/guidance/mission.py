@@ -806,6 +806,15 @@ def _resolve_event(
         amplitude=ev.amplitude,
         frequency_hz=ev.frequency_hz,
     )
+    if slosh.effective_stop > float(ctx.departure[-1]):
+        raise ctx.error(
+            f"sloshing stops at {slosh.effective_stop:.6g} s (stop {stop:g} s rounded to a whole "
+            f"number of periods of {1.0 / ev.frequency_hz:g} s, so that the liquid comes to rest "
+            f"at its mean position), after the end of the mission "
+            f"({float(ctx.departure[-1]):g} s)",
+            skey,
+            getattr(ev, skey.rsplit(".", 1)[1]),
+        )
     label = ev.label or f"sloshing {ev.mass:g} kg"
     records = [
         MissionEvent(t, "slosh_start", label, key, wp, slosh),
