@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from auvtrack.actuators.allocation import AllocationSpec
 from auvtrack.actuators.observer import ObserverSpec
@@ -156,13 +156,41 @@ class EnvironmentSpec(Frozen):
 
 
 class InitialSpec(Frozen):
-    """The start: on the path with its velocity (``eta``/``nu`` empty), plus an offset;
-    or an explicit pose and velocity."""
+    """The start of the run, one of two:
+
+    * on the path (``eta`` and ``nu`` left out): the path's pose at the start, plus
+      ``offset_eta``, with the path's velocity there (the virtual velocity of eq. (10)),
+      plus ``offset_nu``;
+    * explicit: the pose ``eta`` (NED [m, rad]) plus ``offset_eta``, with the body velocity
+      ``nu`` ([m/s, rad/s]; rest when left out) plus ``offset_nu``.
+
+    ``nu`` without ``eta`` is refused rather than dropped: a start on the path takes the
+    path's velocity (change it with ``offset_nu``). Every entry must be finite.
+    """
 
     eta: Vec6 | None = None
     nu: Vec6 | None = None
     offset_eta: Vec6 = (0.0,) * 6
     offset_nu: Vec6 = (0.0,) * 6
+
+    @field_validator("eta", "nu", "offset_eta", "offset_nu")
+    @classmethod
+    def _finite(cls, v: Vec6 | None) -> Vec6 | None:
+        for k, x in enumerate(v or ()):
+            if not math.isfinite(x):
+                raise ValueError(f"must be finite numbers (entry [{k}] is {x})")
+        return v
+
+    @field_validator("nu")
+    @classmethod
+    def _nu_needs_eta(cls, v: Vec6 | None, info: ValidationInfo) -> Vec6 | None:
+        if v is not None and "eta" in info.data and info.data["eta"] is None:
+            raise ValueError(
+                "a velocity without a pose cannot take effect: a start on the path takes the "
+                "path's velocity there (change it with initial.offset_nu); give initial.eta "
+                "too for an explicit start with this velocity"
+            )
+        return v
 
 
 class IntegratorSpec(Frozen):
@@ -237,7 +265,7 @@ class ScenarioSpec(Frozen):
 
     name: PathSafeName  # a file without one takes its stem (load_scenario)
     description: str = ""
-    seed: int = 0
+    seed: int = 0  # >= 0 (_seed_not_negative)
     vehicle: str = "rexrov"
     mission: str = "sampling"
     duration: float | None = Field(default=None, gt=0.0)
@@ -261,6 +289,139 @@ class ScenarioSpec(Frozen):
         if v is not None and not math.isfinite(v):
             raise ValueError("must be finite")
         return v
+
+    @field_validator("seed")
+    @classmethod
+    def _seed_not_negative(cls, v: int) -> int:
+        if v < 0:
+            raise ValueError(
+                "must be >= 0: a seed is the entropy of numpy.random.SeedSequence, a "
+                "non-negative integer"
+            )
+        return v
+
+    @model_validator(mode="after")
+    def _fits_the_run(self) -> ScenarioSpec:
+        """What can only be checked against the run, before it starts (docs/scenarios.md,
+        "Checked before the run"):
+
+        * every time the scenario's ``variations`` and ``environment`` changes name lies in
+          the run [0, t_end] (t_end: the later of ``duration`` and the mission's end; a
+          current or cable ramp ends by then, a sloshing stops by then once rounded to whole
+          periods);
+        * the mission's sample pickups and sloshing and the scenario's ``variations``
+          together keep the vehicle physical over their whole range
+          (:func:`auvtrack.dynamics.variations.range_problem`).
+
+        A vehicle or mission that cannot be loaded is left to :func:`build`, which reports
+        it. The mission's own events lie in the mission (it checks them). A ``duration``
+        shorter than the mission runs its beginning (``--set duration=60``, a campaign's
+        short trial runs): what the scenario or the mission sets later is not reached, which
+        is not an error.
+        """
+        from pydantic_core import InitErrorDetails, PydanticCustomError
+
+        from auvtrack.dynamics.environment import CurrentChange, WrenchLevel
+        from auvtrack.dynamics.variations import (
+            blamed_field,
+            range_problem,
+            time_problem,
+            variation_times,
+        )
+        from auvtrack.dynamics.vehicle import load_vehicle_spec, pack_spec
+        from auvtrack.guidance.mission import load_mission
+
+        def refuse(loc: tuple[str | int, ...], value: Any, problem: str) -> None:
+            error = PydanticCustomError("value_error", "{problem}", {"problem": problem})
+            raise ValidationError.from_exception_data(
+                type(self).__name__, [InitErrorDetails(type=error, loc=loc, input=value)]
+            )
+
+        try:
+            mission = load_mission(self.mission)
+        except (OSError, ValueError):
+            mission = None
+        t0 = 0.0  # the t0 of simulate: build passes none
+        m_end = math.nan if mission is None else float(mission.t_end)
+        if self.duration is not None and not t0 + self.duration < m_end:
+            t_end, end = t0 + self.duration, f"the run lasts duration = {self.duration:g} s"
+        elif mission is not None:
+            t_end = m_end
+            end = f"the run ends with mission '{mission.name}' at {t_end:g} s" + (
+                " ('duration' sets another length)"
+                if self.duration is None
+                else f" (duration = {self.duration:g} s runs its beginning: what comes later "
+                "is not reached, like the mission's own events)"
+            )
+        else:
+            t_end = math.nan
+        if not math.isnan(t_end):
+            for i, var in enumerate(self.variations):
+                found = time_problem(var, t0, t_end)
+                if found is not None:
+                    loc, value, problem = found
+                    refuse(("variations", i, var.kind, *loc), value, f"{problem}; {end}")
+            env = self.environment
+            changes: list[tuple[tuple[str | int, ...], Any]] = [
+                (("environment", "current", "changes", i), c)
+                for i, c in enumerate(env.current.changes)
+            ] + [
+                (("environment", "cable", "changes", i, c.kind), c)
+                for i, c in enumerate(env.cable.changes)
+            ]
+            for where, c in changes:
+                times: list[tuple[tuple[str | int, ...], float]]
+                if isinstance(c, CurrentChange | WrenchLevel):
+                    times = [(("time",), c.time)]
+                else:
+                    times = variation_times(c)
+                for loc, t in times:
+                    if not t0 <= t <= t_end:
+                        side = "before the start" if t < t0 else "after the end"
+                        refuse(
+                            (*where, *loc),
+                            t,
+                            f"t = {t:g} s lies {side} of the run [{t0:g}, {t_end:g}] s: it "
+                            f"could not take effect; {end}",
+                        )
+                if isinstance(c, CurrentChange | WrenchLevel) and c.time + c.ramp > t_end:
+                    refuse(
+                        (*where, "ramp"),
+                        c.ramp,
+                        f"the ramp ends at {c.time + c.ramp:g} s (start {c.time:g} s + ramp "
+                        f"{c.ramp:g} s), after the end of the run ({t_end:g} s); {end}",
+                    )
+        try:
+            vspec, _ = load_vehicle_spec(self.vehicle)
+        except (OSError, ValueError):
+            return self
+        m_vars = () if mission is None else mission.variations()
+        key_of = {} if mission is None else {id(e.variation): e.key for e in mission.events}
+        m_keys = [key_of.get(id(v), "events[?]") for v in m_vars]
+        keys = [
+            *(f"the mission's {k}" for k in m_keys),
+            *(f"variations[{i}]" for i in range(len(self.variations))),
+        ]
+        found_range = range_problem(vspec, pack_spec(vspec), (*m_vars, *self.variations), keys)
+        if found_range is not None:
+            k, problem = found_range
+            if k < len(m_vars):
+                assert mission is not None
+                refuse(
+                    ("mission",),
+                    self.mission,
+                    f"{m_keys[k]}.{blamed_field(m_vars[k])} of mission file "
+                    f"{mission.source_file} cannot run on vehicle '{vspec.name}': {problem}",
+                )
+            i = k - len(m_vars)
+            var = self.variations[i]
+            name = blamed_field(var)
+            refuse(
+                ("variations", i, var.kind, name),
+                getattr(var, name),
+                f"vehicle '{vspec.name}': {problem}",
+            )
+        return self
 
 
 def _fill_vehicle_defaults(data: Any) -> Any:
