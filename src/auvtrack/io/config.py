@@ -2,9 +2,10 @@
 
 Every model used for configuration derives from :class:`Frozen`, which forbids unknown
 keys. :func:`validate` turns pydantic's errors into one :class:`~auvtrack.errors.ConfigError`
-that names the file, the dotted key, the value and what is allowed, and suggests the
-nearest valid key for a misspelt one. :data:`PathSafeName` is the type of every name that
-becomes part of a path (a run or campaign directory, a figure file).
+that lists every problem, one a line, each with the file, the dotted key, the value and what
+is allowed, and suggests the nearest valid key for a misspelt one. :data:`PathSafeName` is
+the type of every name that becomes part of a path (a run or campaign directory, a figure
+file).
 """
 
 from __future__ import annotations
@@ -239,11 +240,69 @@ def _dotted(loc: tuple[Any, ...]) -> str:
     return out
 
 
-def validate(model: type[M], data: Any, *, file: str | Path | None = None) -> M:
-    """Validate ``data`` against ``model``; every problem becomes a :class:`ConfigError`.
+#: Start of the problem of a sequence with too few entries (the missing ones follow).
+_TOO_FEW = "too few entries: "
 
-    Only the first problem is reported (with the count of the others), so the message stays
-    readable; fixing it and re-running reports the next.
+
+def _problem(
+    model: type[BaseModel], error: Any, raw: tuple[Any, ...]
+) -> tuple[str | None, Any, str, bool]:
+    """One pydantic error as the file writes it: (dotted key, value, what is wrong and what
+    is allowed, whether the value is shown)."""
+    loc, ann, _ = _walk(model, raw)
+    key = _dotted(loc) or None
+    kind = error["type"]
+    disc = str(error.get("ctx", {}).get("discriminator", "")).strip("'")
+    value = error.get("input")
+    if kind == "extra_forbidden":
+        allowed = _fields_at(model, raw[:-1])
+        near = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
+        hint = f"; did you mean '{near[0]}'?" if near else ""
+        return key, value, f"unknown key; allowed keys here: {', '.join(allowed)}{hint}", True
+    if kind in ("union_tag_not_found", "union_tag_invalid") and disc.isidentifier():
+        # the tag key of a tagged union (``kind``): name it and list the allowed tags
+        tags = ", ".join(repr(t) for t in _union_tags(ann, disc))
+        if kind == "union_tag_not_found":
+            problem = f"required key is missing: '{disc}' says which entry this is ({tags})"
+            return _dotted((*loc, disc)), None, problem, False
+        tag = error.get("ctx", {}).get("tag")
+        return _dotted((*loc, disc)), tag, f"unknown {disc}; allowed: {tags}", True
+    if kind == "missing" and loc and isinstance(loc[-1], int):
+        return _dotted(loc[:-1]) or None, value, f"{_TOO_FEW}[{loc[-1]}]", True
+    if kind == "missing":
+        return key, None, "required key is missing", False
+    msg = str(error["msg"])
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]
+    return key, value, msg, True
+
+
+def _joined(texts: list[str], alternatives: bool) -> str:
+    """The problems found at one key and value as one: the missing entries of a sequence
+    together (``too few entries: entries [4], [5] are missing``), then the rest, joined by
+    "; or " when they are the members of a union tried in turn, by "; " otherwise."""
+    missing = [t[len(_TOO_FEW) :] for t in texts if t.startswith(_TOO_FEW)]
+    rest = [t for t in texts if not t.startswith(_TOO_FEW)]
+    if len(missing) == 1:
+        rest.insert(0, f"{_TOO_FEW}entry {missing[0]} is missing")
+    elif missing:
+        rest.insert(0, f"{_TOO_FEW}entries {', '.join(missing)} are missing")
+    return ("; or " if alternatives else "; ").join(rest)
+
+
+def validate(model: type[M], data: Any, *, file: str | Path | None = None) -> M:
+    """Validate ``data`` against ``model``; its problems become one :class:`ConfigError`.
+
+    The message lists every problem, one a line, each with the file, the dotted key, the
+    value and what is allowed; the exception's ``file``, ``key`` and ``value`` are those of
+    the first (an unknown key comes first: it explains a "missing" one next to it, a
+    misspelling), and its ``problem`` is the first problem with the others after it in
+    parentheses on the same line (``... (2 more problems: key 'b': ... | key 'c': ...)``),
+    for a caller that words a message of its own around it. Where a plain union tried
+    several members, the errors of a member whose tag (its ``Literal`` field) did not match
+    are left out: that member is not the one meant. Problems of the members of a union of
+    plain types at one key (``float | list[float]``) are one line, the alternatives joined
+    by "or".
     """
     try:
         return model.model_validate(data)
@@ -254,9 +313,6 @@ def validate(model: type[M], data: Any, *, file: str | Path | None = None) -> M:
             for e in errors
         ]
         walked = [_walk(model, raw) for raw in raws]
-        # a plain union reports every member it tried; where it tried several, one whose
-        # Literal field (its tag) did not match is not the one meant: its errors go last and
-        # are not counted
         tried_at: dict[tuple[Any, ...], set[Any]] = {}
         for _, _, tried in walked:
             for m in tried:
@@ -270,59 +326,40 @@ def validate(model: type[M], data: Any, *, file: str | Path | None = None) -> M:
             range(len(errors)),
             key=lambda j: (
                 any(m in wrong for m in walked[j][2]),
-                # an unknown key explains a "missing" one next to it (a misspelling)
                 0 if errors[j]["type"] == "extra_forbidden" else 1,
             ),
         )
-        errors = [errors[j] for j in order if not any(m in wrong for m in walked[j][2])] or [
-            errors[order[0]]
+        kept = [j for j in order if not any(m in wrong for m in walked[j][2])] or order[:1]
+        # one line per key and value: the members of a union of plain types tried at one
+        # key are alternatives ("or"); the missing entries of one sequence are one problem
+        groups: dict[tuple[str | None, str], tuple[Any, bool, list[str], set[Any]]] = {}
+        for j in kept:
+            key, value, problem, has_value = _problem(model, errors[j], raws[j])
+            _, texts, members = groups.setdefault(
+                (key, repr(value) if has_value else ""), (value, has_value, [], set())
+            )[1:]
+            if problem not in texts:
+                texts.append(problem)
+            members.add(walked[j][2][-1] if walked[j][2] else None)
+        problems = [
+            (key, value, _joined(texts, len(members) > 1), has_value)
+            for (key, _), (value, has_value, texts, members) in groups.items()
         ]
-        first = errors[0]
-        raw = raws[order[0]]
-        loc, ann, _ = _walk(model, raw)
-        key = _dotted(loc) or None
-        kind = first["type"]
-        disc = str(first.get("ctx", {}).get("discriminator", "")).strip("'")
-        if kind == "extra_forbidden":
-            allowed = _fields_at(model, raw[:-1])
-            near = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
-            hint = f"; did you mean '{near[0]}'?" if near else ""
-            problem = f"unknown key; allowed keys here: {', '.join(allowed)}{hint}"
-            value = first.get("input")
-        elif kind in ("union_tag_not_found", "union_tag_invalid") and disc.isidentifier():
-            # the tag key of a tagged union (``kind``): name it and list the allowed tags
-            key = _dotted((*loc, disc))
-            tags = ", ".join(repr(t) for t in _union_tags(ann, disc))
-            if kind == "union_tag_not_found":
-                problem = f"required key is missing: '{disc}' says which entry this is ({tags})"
-                value = None
-                kind = "missing"
-            else:
-                value = first.get("ctx", {}).get("tag")
-                problem = f"unknown {disc}; allowed: {tags}"
-        elif kind == "missing" and loc and isinstance(loc[-1], int):
-            problem = f"too few entries: entry [{loc[-1]}] is missing"
-            key = _dotted(loc[:-1]) or None
-            value = first.get("input")
-            kind = "too_short"
-        elif kind == "missing":
-            problem = "required key is missing"
-            value = None
-        else:
-            msg = first["msg"]
-            if msg.startswith("Value error, "):
-                msg = msg[len("Value error, ") :]
-            problem = msg
-            value = first.get("input")
-        if len(errors) > 1:
-            problem += f" (and {len(errors) - 1} more problem(s))"
-        raise ConfigError(
-            problem,
-            file=None if file is None else str(file),
+        where = None if file is None else str(file)
+        others = [str(ConfigError(p, key=k, value=v, has_value=h)) for k, v, p, h in problems[1:]]
+        key, value, first, has_value = problems[0]
+        err = ConfigError(
+            "".join([first, *(f"\n{where}: {o}" if where else f"\n{o}" for o in others)]),
+            file=where,
             key=key,
             value=value,
-            has_value=kind not in ("missing",),
-        ) from None
+            has_value=has_value,
+        )
+        if others:
+            # the one-line form, for a caller that puts the problem into a message of its own
+            more = f"{len(others)} more problem{'s' if len(others) > 1 else ''}"
+            err.problem = f"{first} ({more}: {' | '.join(others)})"
+        raise err from None
 
 
 def check_finite(values: Any, what: str) -> None:
