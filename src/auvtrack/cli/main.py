@@ -1,14 +1,17 @@
-"""``auvtrack``: list vehicles, run open-loop simulations.
+"""``auvtrack``: list vehicles, missions and scenarios, run scenarios, simulations and
+campaigns, plot and report saved runs.
 
 The command only loads configuration, calls the library and writes results with a
-manifest; exit codes signal failure (1: the run failed or diverged, 2: bad input).
+manifest; exit codes signal failure (1: the run failed or diverged, 2: bad input). Help
+texts go through :func:`_h`: the help formatter reads rich markup, in which a unit such as
+``[s]`` is a tag and would vanish.
 """
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import typer
@@ -16,22 +19,53 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from auvtrack import __version__
 from auvtrack.errors import ConfigError
+
+if TYPE_CHECKING:
+    from auvtrack.cli.run import Preflight
 
 app = typer.Typer(
     name="auvtrack",
     help="Adaptive path tracking of underwater vehicles with time-varying dynamics.",
     no_args_is_help=True,
     add_completion=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
 )
 console = Console()
 err_console = Console(stderr=True)
 
 
+def _h(text: str) -> str:
+    """A help text as written: units in square brackets (``[s]``, ``[m, rad]``) escaped
+    from the rich markup the help formatter reads (it would take them for tags)."""
+    return escape(text)
+
+
 def _fail(exc: Exception, code: int = 2) -> None:
-    # not wrapped at the console width: paths and keys in the message stay whole
-    err_console.print(f"[bold red]error:[/] {escape(str(exc))}", soft_wrap=True)
+    # not wrapped at the console width: paths and keys in the message stay whole; a
+    # message that lists several problems gives each its own line
+    for line in str(exc).splitlines() or [""]:
+        err_console.print(f"[bold red]error:[/] {escape(line)}", soft_wrap=True)
     raise typer.Exit(code)
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        console.print(f"auvtrack {__version__}", markup=False, highlight=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_print_version, is_eager=True, help="print the version and exit"
+        ),
+    ] = False,
+) -> None:
+    """Adaptive path tracking of underwater vehicles with time-varying dynamics."""
 
 
 @app.command()
@@ -61,6 +95,40 @@ def missions() -> None:
     from auvtrack.cli.missions import list_missions
 
     console.print(list_missions())
+
+
+@app.command()
+def scenarios() -> None:
+    """List the shipped scenarios (auvtrack run NAME) with their vehicle and mission, and the
+    shipped campaigns (auvtrack campaign NAME) with their base scenario and run count."""
+    from auvtrack.experiments.campaign import load_campaign, shipped_campaigns
+    from auvtrack.experiments.scenario import load_scenario, shipped_scenarios
+
+    try:
+        table = Table(title="Shipped scenarios (auvtrack run NAME)")
+        for col in ("name", "vehicle", "mission", "description"):
+            table.add_column(col, style="bold" if col == "name" else None)
+        for name, path in shipped_scenarios().items():
+            spec, _ = load_scenario(path)
+            mission = Path(spec.mission).stem if spec.mission.endswith(".toml") else spec.mission
+            table.add_row(
+                escape(name), escape(spec.vehicle), escape(mission), escape(spec.description)
+            )
+        camps = Table(title="Shipped campaigns (auvtrack campaign NAME)")
+        for col in ("name", "scenario", "runs", "description"):
+            camps.add_column(col, style="bold" if col == "name" else None)
+        for name, path in shipped_campaigns().items():
+            camp, _ = load_campaign(path)
+            runs = str(camp.n_runs)
+            if camp.n_grid > 1:  # samples x grid points
+                runs += f" ({camp.samples} x {camp.n_grid})"
+            camps.add_row(escape(name), escape(camp.scenario), runs, escape(camp.description))
+    except ConfigError as exc:  # a shipped file that does not validate: a packaging error
+        _fail(exc)
+        return
+    wide = console if console.is_terminal else Console(width=160)  # a pipe, a log: not cut
+    wide.print(table)
+    wide.print(camps)
 
 
 @app.command("plot-mission")
@@ -96,18 +164,18 @@ def _vector(text: str, n: int, what: str) -> tuple[float, ...]:
 @app.command()
 def simulate(
     vehicle: Annotated[str, typer.Argument(help="shipped vehicle name or .toml path")] = "rexrov",
-    duration: Annotated[float, typer.Option(help="simulated time [s]")] = 60.0,
+    duration: Annotated[float, typer.Option(help=_h("simulated time [s]"))] = 60.0,
     thrust: Annotated[
-        str, typer.Option(help="constant thrust wrench X,Y,Z,K,M,N [N, N m], body frame")
+        str, typer.Option(help=_h("constant thrust wrench X,Y,Z,K,M,N [N, N m], body frame"))
     ] = "0,0,0,0,0,0",
-    eta0: Annotated[str, typer.Option(help="initial pose x,y,z,phi,theta,psi [m, rad]")] = (
+    eta0: Annotated[str, typer.Option(help=_h("initial pose x,y,z,phi,theta,psi [m, rad]"))] = (
         "0,0,0,0,0,0"
     ),
     sample: Annotated[
         list[str] | None,
-        typer.Option(help="sample pickup TIME,MASS,X,Y,Z [s, kg, m]; repeatable"),
+        typer.Option(help=_h("sample pickup TIME,MASS,X,Y,Z [s, kg, m]; repeatable")),
     ] = None,
-    dt: Annotated[float, typer.Option(help="RK4 step [s]")] = 0.01,
+    dt: Annotated[float, typer.Option(help=_h("RK4 step [s]"))] = 0.01,
     seed: Annotated[int, typer.Option(help="seed of every random input")] = 0,
     output: Annotated[Path, typer.Option("-o", "--output", help="output directory")] = Path(
         "runs/simulate"
@@ -176,7 +244,7 @@ def track(
         str | None,
         typer.Option(help="shipped mission name or .toml path (default: the vehicle's own)"),
     ] = None,
-    dt: Annotated[float, typer.Option(help="RK4 step [s]")] = 0.005,
+    dt: Annotated[float, typer.Option(help=_h("RK4 step [s]"))] = 0.005,
     seed: Annotated[int, typer.Option(help="seed of every random input")] = 0,
     output: Annotated[Path, typer.Option("-o", "--output", help="output directory")] = Path(
         "runs/track"
@@ -248,14 +316,24 @@ ENGINES: dict[str, tuple[str, list[str]]] = {
 @app.command()
 def run(
     scenario: Annotated[
-        str, typer.Argument(help="shipped scenario name or .toml path")
+        str, typer.Argument(help="shipped scenario name or .toml path (auvtrack scenarios)")
     ] = "paper-case-study",
     output: Annotated[
-        Path | None, typer.Option("-o", "--output", help="run directory (default runs/NAME-TIME)")
+        Path | None,
+        typer.Option(
+            "-o",
+            "--output",
+            help="run directory (default runs/NAME-TIME); one that holds an earlier run is "
+            "refused without --overwrite",
+        ),
     ] = None,
     set_: Annotated[
         list[str] | None,
         typer.Option("--set", help="override a scenario key: key.path=value (TOML value)"),
+    ] = None,
+    duration: Annotated[
+        float | None,
+        typer.Option(help=_h("simulated time [s]: the same as --set duration=S")),
     ] = None,
     no_report: Annotated[bool, typer.Option("--no-report", help="skip figures and report")] = (
         False
@@ -267,12 +345,29 @@ def run(
             + "; ".join(f"{k}: {v[0]}" for k, v in ENGINES.items())
         ),
     ] = None,
+    overwrite: Annotated[
+        bool,
+        typer.Option(
+            "--overwrite",
+            help="replace the earlier run in the run directory (its result, manifest, figures "
+            "and report go once the new result is written)",
+        ),
+    ] = False,
+    dry_run: Annotated[
+        bool,
+        typer.Option(
+            "--dry-run",
+            help="check everything, print the resolved scenario and the estimated steps, log "
+            "points and result size, and write nothing",
+        ),
+    ] = False,
 ) -> None:
     """Run a scenario (by default the paper's case study): simulate with a progress bar and
     write the result, a manifest, the figures and the report into the run directory. Exit
     code 1 when the run failed or diverged (its partial result is kept as
-    result-<status>.nc), 2 on bad input."""
-    from auvtrack.cli.run import execute
+    result-<status>.nc), 2 on bad input or a run directory that holds an earlier run
+    (without --overwrite)."""
+    from auvtrack.cli.run import execute, preflight
 
     overrides = list(set_ or [])
     if engine is not None:
@@ -280,12 +375,35 @@ def run(
             _fail(ConfigError(f"allowed: {', '.join(ENGINES)}", key="--engine", value=engine))
             return
         overrides = [*ENGINES[engine][1], *overrides]  # an explicit --set still wins
+    if duration is not None:
+        if any(o.partition("=")[0].strip() == "duration" for o in overrides):
+            _fail(
+                ConfigError(
+                    "give the duration once: --duration S or --set duration=S, not both",
+                    key="--duration",
+                    value=duration,
+                )
+            )
+            return
+        overrides.append(f"duration={duration!r}")
     try:
-        result, _, files = execute(
-            scenario, overrides, output, report=not no_report, console=console
-        )
+        if dry_run:
+            with console.status("checking the scenario and measuring a probe run"):
+                plan = preflight(scenario, overrides, output, overwrite=overwrite)
+        else:
+            result, _, files = execute(
+                scenario,
+                overrides,
+                output,
+                report=not no_report,
+                console=console,
+                overwrite=overwrite,
+            )
     except ConfigError as exc:
         _fail(exc)
+        return
+    if dry_run:
+        _print_preflight(plan)
         return
     for path in files:
         console.print(f"wrote {escape(str(path))}")
@@ -297,6 +415,46 @@ def run(
         f"[green]completed[/] {result.time[-1] - result.time[0]:.1f} s simulated in "
         f"{solver['wall_time_s']:.2f} s; {escape(solver['description'])}"
     )
+
+
+def _size(n: int) -> str:
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{n} bytes"
+
+
+def _print_preflight(plan: Preflight) -> None:
+    """``auvtrack run --dry-run``: the scenario as the manifest would record it (JSON), then
+    the run directory and the estimate."""
+    import json
+
+    def plain(text: str) -> None:
+        console.print(text, markup=False, highlight=False, soft_wrap=True)
+
+    plain(f"scenario {plan.spec.name} from {plan.file}, as resolved:")
+    plain(json.dumps(plan.scenario, indent=2, default=str))
+    where = (
+        f"replaces the earlier run there ({', '.join(plan.earlier)}): --overwrite"
+        if plan.earlier
+        else "new"
+    )
+    steps = (
+        "adaptive steps (not known before the run)"
+        if plan.steps is None
+        else f"{plan.steps} steps of {plan.dt:g} s"
+    )
+    lines = [
+        f"run directory: {plan.directory} ({where})",
+        f"integrator: {plan.integrator}",
+        f"simulated time: {plan.duration:g} s, {steps}",
+        f"log: every {plan.log_interval:g} s, {plan.log_points} instants",
+        f"result: about {_size(plan.result_bytes)} ({plan.result_bytes} bytes; {plan.channels} "
+        f"channels, {plan.bytes_per_point} bytes per logged instant); {plan.method}",
+        "dry run: nothing written",
+    ]
+    for line in lines:
+        plain(line)
 
 
 @app.command("compile")
@@ -352,7 +510,7 @@ def compare_cmd(
             "one); repeatable",
         ),
     ] = None,
-    dt: Annotated[float, typer.Option(help="RK4 step [s]")] = 0.005,
+    dt: Annotated[float, typer.Option(help=_h("RK4 step [s]"))] = 0.005,
     seed: Annotated[int, typer.Option(help="seed of every random input")] = 0,
     output: Annotated[Path, typer.Option("-o", "--output", help="output directory")] = Path(
         "runs/compare"
@@ -401,10 +559,11 @@ def plot(
     ] = None,
 ) -> None:
     """Regenerate the figures of a saved run into DIR/figures/, without simulating."""
-    from auvtrack.cli.reporting import plot_run
+    from auvtrack.cli.reporting import plot_run, require_result
 
     skipped: list[str] = []
     try:
+        require_result(run_dir, "plot")
         paths = plot_run(run_dir, formats or ["png", "svg"], skipped=skipped)
     except ConfigError as exc:
         _fail(exc)
@@ -421,9 +580,10 @@ def report(
 ) -> None:
     """Rebuild DIR/report.html (one self-contained file) from the saved result, without
     simulating."""
-    from auvtrack.cli.reporting import report_run
+    from auvtrack.cli.reporting import report_run, require_result
 
     try:
+        require_result(run_dir, "report")
         path = report_run(run_dir)
     except ConfigError as exc:
         _fail(exc)

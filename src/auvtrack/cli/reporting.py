@@ -10,15 +10,49 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from auvtrack.cli.run import FIGURES_DIR, STREAM_NAME
 from auvtrack.errors import ConfigError
 from auvtrack.experiments.runs import load_run
 from auvtrack.plots.report import build_report
 from auvtrack.plots.run import FORMATS, run_figures, save_figures
 
-__all__ = ["FIGURES_DIR", "plot_run", "report_run"]
+__all__ = ["FIGURES_DIR", "plot_run", "report_run", "require_result"]
 
-#: Folder of the figures inside a run directory.
-FIGURES_DIR = "figures"
+
+def require_result(run_dir: str | Path, what: str) -> None:
+    """Refuse a directory with no result file: ``auvtrack plot`` and ``auvtrack report`` do
+    not draw or report a run that is not there.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The directory given.
+    what : str
+        What would have been made (``"plot"``, ``"report"``), for the message.
+
+    Raises
+    ------
+    ConfigError
+        At the directory, when it does not exist or holds no ``result.nc`` nor
+        ``result-<status>.nc``; the message says what it holds instead (a manifest alone,
+        the unfinished result of a run still going or killed).
+    """
+    directory = Path(run_dir)
+    if not directory.is_dir():
+        raise ConfigError("run directory not found", file=str(directory))
+    if any(p.is_file() and p.name[0] != "." for p in directory.glob("result*.nc")):
+        return
+    held = []
+    if (directory / "manifest.json").is_file():
+        held.append("a manifest.json")
+    if (directory / STREAM_NAME).is_file():
+        held.append(f"the unfinished {STREAM_NAME} of a run still going or killed")
+    only = f", only {' and '.join(held)}" if held else ""
+    raise ConfigError(
+        f"holds no result file (result.nc or result-<status>.nc){only}: nothing to {what}; "
+        "give the directory of a run (auvtrack run -o DIR)",
+        file=str(directory),
+    )
 
 
 def plot_run(

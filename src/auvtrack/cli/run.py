@@ -1,27 +1,45 @@
 """Body of ``auvtrack run``: load a scenario, simulate with a progress bar, write the run
-directory (result, manifest, figures, report)."""
+directory (result, manifest, figures, report); and its preflight (``--dry-run``).
+
+A run directory that holds an earlier run (a result file, a manifest, or the unfinished
+result of a run still going or killed) is refused unless the run is told to overwrite it;
+then the earlier run's files go only once the new result is written (an interrupted or
+refused run leaves them as they were), and none of its figures or report stays beside the
+new result (docs/scenarios.md, "The run directory").
+"""
 
 from __future__ import annotations
 
 import json
+import math
+import os
 import platform
+import shutil
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from auvtrack import __version__
 from auvtrack.errors import ConfigError
-from auvtrack.experiments.scenario import ScenarioSpec, load_scenario, run_scenario
+from auvtrack.experiments.scenario import ScenarioSpec, build, load_scenario, run_scenario
 from auvtrack.io.config import NAME_RULE
 
 #: The result file while the run writes it (hidden, and named unfinished).
 STREAM_NAME = ".result.nc.running"
+#: What a run writes besides its result files (``result*.nc``) and manifest: the folder
+#: of its figures and its report (:data:`auvtrack.plots.report.REPORT_NAME`).
+FIGURES_DIR, REPORT_NAME = "figures", "report.html"
+#: What a result file holds besides its channels (HDF5 structure, chunk indexes, the
+#: scenario and solver attributes) [MB]: 0.13-0.15 MB measured on the case study's files.
+FILE_STRUCTURE_MB = 0.15
 
 
 def git_hash() -> str:
@@ -59,18 +77,72 @@ def manifest_for(result: Any, command: str, extra: dict[str, Any] | None = None)
 
 def write_run(result: Any, output: Path, command: str, extra: dict[str, Any] | None = None) -> Path:
     """Write the result (``result.nc``, or ``result-<status>.nc`` when the run failed, so no
-    file that looks finished is left) and ``manifest.json``; returns the result path."""
+    file that looks finished is left) and ``manifest.json``; returns the result path.
+
+    The result first (renamed over an earlier one of the same name), then the manifest
+    (through a temporary file), then the other ``result*.nc`` of an earlier run into the
+    directory go: whatever stops this part way leaves a whole result, never a manifest
+    naming a result that is not there."""
     output.mkdir(parents=True, exist_ok=True)
-    manifest = manifest_for(result, command, extra)
-    (output / "manifest.json").write_text(json.dumps(manifest, indent=2, default=str))
     name = "result.nc" if result.ok else f"result-{result.status}.nc"
     path: Path = result.save(output / name)
+    manifest = manifest_for(result, command, extra)
+    target = output / "manifest.json"
+    tmp = target.with_name(f".{target.name}.partial")
+    try:
+        tmp.write_text(json.dumps(manifest, indent=2, default=str))
+        os.replace(tmp, target)
+    finally:
+        tmp.unlink(missing_ok=True)
     # the result of an earlier run into this directory goes: it is not this manifest's
     # (a diverged run would otherwise leave a finished-looking result.nc beside its own)
     for old in output.glob("result*.nc"):
         if old.name != name and old.is_file():
             old.unlink()
     return path
+
+
+def earlier_run(directory: Path) -> list[str]:
+    """The files by which ``directory`` holds an earlier run: its result files
+    (``result*.nc``), its manifest, and the unfinished result of a run that is writing
+    into it or was killed (:data:`STREAM_NAME`); empty when there are none."""
+    if not directory.is_dir():
+        return []
+    found = sorted(p.name for p in directory.glob("result*.nc") if p.is_file() and p.name[0] != ".")
+    found += [n for n in ("manifest.json", STREAM_NAME) if (directory / n).is_file()]
+    return found
+
+
+def check_output(directory: Path, overwrite: bool) -> list[str]:
+    """The files of an earlier run in the run directory (:func:`earlier_run`), when the
+    run may replace them.
+
+    Raises
+    ------
+    ConfigError
+        At the directory, when it holds an earlier run and ``overwrite`` is false: the
+        new run would replace its result, and a run is not lost unless the user says so.
+    """
+    found = earlier_run(directory)
+    if found and not overwrite:
+        raise ConfigError(
+            f"holds an earlier run ({', '.join(found)}); pass --overwrite to replace it, or "
+            "another run directory with -o",
+            file=str(directory),
+        )
+    return found
+
+
+def remove_stale_outputs(directory: Path) -> None:
+    """Remove an earlier run's report and figures (``report.html``, ``figures/``) from a
+    run directory whose new result is written: a new run never leaves them beside its own
+    result, whether or not it draws its own."""
+    (directory / REPORT_NAME).unlink(missing_ok=True)
+    figures = directory / FIGURES_DIR
+    if figures.is_dir() and not figures.is_symlink():
+        shutil.rmtree(figures)
+    elif figures.is_symlink() or figures.is_file():
+        figures.unlink()
 
 
 def default_output(spec: ScenarioSpec) -> Path:
@@ -96,10 +168,19 @@ def execute(
     *,
     report: bool,
     console: Console,
+    overwrite: bool = False,
 ) -> tuple[Any, Path, list[Path]]:
-    """Run a scenario into a directory; returns (result, directory, files written)."""
+    """Run a scenario into a directory; returns (result, directory, files written).
+
+    Raises
+    ------
+    ConfigError
+        For a bad scenario or override, and for a run directory that holds an earlier run
+        without ``overwrite`` (:func:`check_output`); nothing is written then.
+    """
     spec, file = load_scenario(scenario, overrides)
     out = output if output is not None else default_output(spec)
+    earlier = check_output(out, overwrite)
     wall0 = time.perf_counter()
     with Progress(
         TextColumn("[bold]{task.description}"),
@@ -120,8 +201,8 @@ def execute(
             )
 
         # the channels go to disk as the run advances: memory does not grow with the
-        # mission's length or log rate; write_run gives the file its final name (one left
-        # by a killed run into this directory is unfinished by its name: replaced)
+        # mission's length or log rate; write_run gives the file its final name. An
+        # unfinished file there (a killed run's) was refused above unless overwriting.
         (out / STREAM_NAME).unlink(missing_ok=True)
         result = run_scenario(spec, progress=progress, stream=out / STREAM_NAME)
         bar.update(task, completed=1.0)
@@ -134,6 +215,10 @@ def execute(
         },
     }
     files = [write_run(result, out, "run", extra), out / "manifest.json"]
+    if earlier:
+        # the new result is written: the earlier run's report and figures go now, before
+        # this run draws its own (a figure it does not draw would otherwise stay)
+        remove_stale_outputs(out)
     if report and (spec.output.figures or spec.output.report):
         from auvtrack.cli.reporting import plot_run, report_run
 
@@ -146,3 +231,157 @@ def execute(
         if spec.output.report:
             files.append(report_run(out, png_files=pngs))
     return result, out, files
+
+
+# ----------------------------------------------------------------------------------------
+# auvtrack run --dry-run: the resolved scenario and what the run would cost
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Preflight:
+    """What ``auvtrack run`` would do, found without running it.
+
+    Attributes
+    ----------
+    spec : ScenarioSpec
+    file : str
+        The scenario file.
+    scenario : dict
+        The scenario as resolved: the record the result and the manifest store.
+    directory : Path
+        The run directory.
+    earlier : list of str
+        Files of an earlier run there (replaced: the run was told to overwrite).
+    integrator : str
+        The integrator's description.
+    duration : float
+        Simulated time [s].
+    dt : float or None
+        Fixed step [s]; None for the adaptive reference (solve_ivp).
+    steps : int or None
+        Integrator steps, ``ceil(duration / dt)`` (None when adaptive).
+    log_interval : float
+        [s]
+    log_points : int
+        Logged instants, the first and the last included.
+    channels : int
+        Result channels (the probe run's).
+    bytes_per_point : int
+        Of the channels logged at every instant, with the instant [bytes].
+    result_bytes : int
+        Estimated size of the result's channels [bytes].
+    method : str
+        How ``result_bytes`` was found.
+    """
+
+    spec: ScenarioSpec
+    file: str
+    scenario: dict[str, Any]
+    directory: Path
+    earlier: list[str]
+    integrator: str
+    duration: float
+    dt: float | None
+    steps: int | None
+    log_interval: float
+    log_points: int
+    channels: int
+    bytes_per_point: int
+    result_bytes: int
+    method: str
+
+
+def _log_points(duration: float, log_interval: float, dt: float | None) -> int:
+    """Logged instants of a run, as the engine counts them: x0, every whole log interval and
+    the end (shortened last step, or the end instant of solve_ivp)."""
+    if dt is not None:
+        n_steps = max(1, math.ceil(duration / dt - 1e-9))
+        every = max(1, round(log_interval / dt))
+        return 1 + n_steps // every + (1 if n_steps % every else 0)
+    n = math.floor(duration / log_interval + 1e-9) + 1
+    return n + (1 if (n - 1) * log_interval < duration - 1e-12 else 0)
+
+
+def preflight(
+    scenario: str, overrides: list[str], output: Path | None, *, overwrite: bool = False
+) -> Preflight:
+    """Load and build a scenario (every check a run makes before it starts: keys, values,
+    the vehicle's defaults, payloads, thruster models), check the run directory, and
+    estimate the run: integrator steps, log points and the size of the result.
+
+    The size is measured, not modelled: the built scenario runs for a few log intervals in
+    memory (a probe run: nothing is written), and each channel's bytes per logged instant
+    are multiplied by the instants the whole run logs (the adaptive matrices U at their own
+    coarser rate when the log is fast); a run not longer than the probe is the probe. The
+    channels are stored uncompressed; the file's structure and attributes add about
+    :data:`FILE_STRUCTURE_MB` (the whole case study: 35.18 MB estimated, a 35.33 MB file).
+
+    Raises
+    ------
+    ConfigError
+        What the run would refuse with, before anything runs.
+    """
+    from auvtrack.sim.engine import ADAPTIVE_LOG_INTERVAL
+    from auvtrack.sim.engine import simulate as run_sim
+
+    spec, file = load_scenario(scenario, overrides)
+    out = output if output is not None else default_output(spec)
+    earlier = check_output(out, overwrite)
+    parts = build(spec)
+    kwargs: dict[str, Any] = dict(parts["kwargs"])
+    mission = parts["mission"]
+    duration = float(spec.duration if spec.duration is not None else mission.reference.t_end)
+    integ = kwargs["integrator"]
+    dt = float(integ.dt) if hasattr(integ, "dt") else None
+    log = float(spec.integrator.log_interval)
+    coarsest = max(log, spec.integrator.adaptive_log_interval or ADAPTIVE_LOG_INTERVAL) + log
+    delay = float(getattr(spec.controller, "delay", 0.0) or 0.0)
+    probe_s = min(duration, max(2.0 * coarsest, delay + 2.0 * log))
+    probe = run_sim(
+        parts["vehicle"],
+        mission,
+        parts["controller"],
+        **{**kwargs, "duration": probe_s},
+    )
+    n_points = _log_points(duration, log, dt)
+    per_point, total = 8, 0  # the instant itself, 8 bytes
+    for name in probe.channels:
+        ch = probe.channels[name]
+        arr = np.asarray(ch.data)
+        per = int(arr.itemsize * math.prod(arr.shape[1:]))
+        if ch.time is None:
+            per_point += per
+        elif probe_s >= duration:  # the probe is the run: its own instants, as logged
+            total += (per + 8) * len(ch.time)
+        else:  # logged at every ``every``-th instant (the engine's count)
+            every = max(1, round(float(ch.time[1] - ch.time[0]) / log)) if len(ch.time) > 1 else 1
+            total += (per + 8) * ((n_points - 1) // every + 1)
+    structure = f"the file adds its structure and attributes, about {FILE_STRUCTURE_MB:g} MB"
+    if probe_s >= duration:
+        n_points = int(probe.time.shape[0])
+        method = f"the channels of the whole run, run in memory; {structure}"
+    else:
+        method = (
+            f"each channel's bytes per logged instant, measured on a {probe_s:g} s probe run "
+            f"in memory, times the instants of the whole run; {structure}"
+        )
+    total += per_point * n_points
+    steps = None if dt is None else max(1, math.ceil(duration / dt - 1e-9))
+    return Preflight(
+        spec=spec,
+        file=file,
+        scenario=kwargs["scenario"],
+        directory=out,
+        earlier=earlier,
+        integrator=str(probe.solver.get("description", integ)),
+        duration=duration,
+        dt=dt,
+        steps=steps,
+        log_interval=log,
+        log_points=n_points,
+        channels=len(probe.channels),
+        bytes_per_point=per_point,
+        result_bytes=int(total),
+        method=method,
+    )
