@@ -139,8 +139,9 @@ def test_a_diverging_run_exits_1_and_leaves_no_finished_result(tmp_path: Path) -
 def test_a_diverging_run_into_a_used_directory_leaves_only_its_own_result(
     tmp_path: Path,
 ) -> None:
-    """The directory held a completed run: its result.nc goes with the new manifest, so the
-    diverged run leaves nothing that looks finished (load_run would prefer result.nc)."""
+    """The directory held a completed run, replaced with --overwrite: its result.nc goes
+    with the new manifest, so the diverged run leaves nothing that looks finished (load_run
+    would prefer result.nc)."""
     out = tmp_path / "reused"
     first = CliRunner().invoke(
         app, ["run", "--no-report", "--set", "duration=0.2", "-o", str(out)], env=ENV
@@ -150,7 +151,8 @@ def test_a_diverging_run_into_a_used_directory_leaves_only_its_own_result(
     res = CliRunner().invoke(
         app, ["run", "--no-report", "--set", "integrator.dt=0.2", "--set",
               "integrator.log_interval=0.2", "--set", "actuators.mode=ideal", "--set",
-              "initial.offset_nu=[0.05, 0, 0, 0, 0, 0]", "-o", str(out)], env=ENV)
+              "initial.offset_nu=[0.05, 0, 0, 0, 0, 0]", "--overwrite", "-o", str(out)],
+        env=ENV)
     assert res.exit_code == 1, res.output
     assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "result-diverged.nc"]
     assert json.loads((out / "manifest.json").read_text())["status"] == "diverged"
