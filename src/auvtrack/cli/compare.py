@@ -40,8 +40,8 @@ def comparison_table(rows: Sequence[ComparisonRow], title: str) -> Table:
             f"{r.rms_attitude_deg:.4f} / {r.peak_attitude_deg:.4f}",
             ", ".join(f"{1e3 * p:.3f}" for p in r.peak_after_pickup_m) or "-",
             _fmt_times(r.settling_after_pickup_s),
-            f"{r.peak_thrust_n:.0f}",
-            f"{r.thrust_work_j / 1e3:.2f}",
+            f"{r.peak_thrust_n:.4g}",
+            f"{r.thrust_work_j / 1e3:.4g}",
         )
     return table
 
