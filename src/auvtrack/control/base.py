@@ -14,10 +14,11 @@ the thruster chains and the observer integrate in continuous time between these 
 called once before the first ``update`` of every run, so one object can be run again and
 give the same result.
 
-At an instant where a delayed command takes effect and a sample is taken, the command takes
-effect first, then the measurement is taken (its ``tau_cmd_b`` is then the command just
-applied), then the controller's output is held (with no delay) or queued (with one). Before
-the first command takes effect (a run with a delay) the held wrench is zero.
+At a sample instant the measurement is taken first (the signals as they arrive there, under
+the command held until then), then a delayed command whose time has come takes effect, then
+the controller's output is held (with no delay) or queued (with one)
+(:mod:`auvtrack.sim.sampled`). Before the first command takes effect (a run with a delay)
+the held wrench is zero.
 
 Names carry frames, as everywhere in auvtrack: ``_n`` NED earth frame, ``_b`` body frame;
 SI units and radians.
