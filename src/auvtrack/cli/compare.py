@@ -62,16 +62,13 @@ def run_comparison(
     ``scenarios``: scenario files whose controllers join the contenders (each under its
     scenario's name, built for this vehicle)."""
     from auvtrack.dynamics.vehicle import load_vehicle
-    from auvtrack.experiments.scenario import build_controller, check_payload, load_scenario
-    from auvtrack.guidance import load_mission
+    from auvtrack.experiments.scenario import build_controller, load_scenario, vehicle_mission
     from auvtrack.plots.compare import save_comparison_figure
     from auvtrack.sim.actuation import ActuatorSetup
     from auvtrack.sim.integrators import RK4
 
     vehicle = load_vehicle(vehicle_name)
-    # the vehicle's own mission unless one is named (as a scenario does)
-    mission = load_mission(mission_name or vehicle.spec.defaults.mission or "sampling")
-    check_payload(vehicle, mission)
+    mission = vehicle_mission(vehicle, mission_name)  # the vehicle's own unless named
     extra: dict[str, tuple[str, Any]] = {}
     for file in scenarios:
         spec, _ = load_scenario(file)

@@ -256,15 +256,13 @@ def track(
     full case study from a scenario file."""
     from auvtrack.control.speed_gradient import SpeedGradient
     from auvtrack.dynamics.vehicle import load_vehicle
-    from auvtrack.experiments.scenario import check_payload, vehicle_gains
-    from auvtrack.guidance import load_mission
+    from auvtrack.experiments.scenario import vehicle_gains, vehicle_mission
     from auvtrack.sim.engine import simulate as run_sim
     from auvtrack.sim.integrators import RK4
 
     try:
         v = load_vehicle(vehicle)
-        m = load_mission(mission or v.spec.defaults.mission or "sampling")
-        check_payload(v, m)
+        m = vehicle_mission(v, mission)
         gains = vehicle_gains(v)
         result = run_sim(v, m, SpeedGradient(gains), integrator=RK4(dt=dt), seed=seed)
     except ConfigError as exc:

@@ -749,6 +749,17 @@ def vehicle_gains(vehicle: Any) -> SpeedGradientGains:
     return _sg_gains(vehicle.spec.defaults.gains or SIMILAR, "defaults.gains", vehicle)
 
 
+def vehicle_mission(vehicle: Any, name: str | None = None) -> Any:
+    """The mission ``name`` (shipped name or path), or the vehicle's own (its file's
+    ``defaults.mission``, else ``sampling``, as a scenario resolves it), loaded and checked
+    against the vehicle's payload limit (:func:`check_payload`)."""
+    from auvtrack.guidance.mission import load_mission
+
+    mission = load_mission(name or vehicle.spec.defaults.mission or "sampling")
+    check_payload(vehicle, mission)
+    return mission
+
+
 def check_payload(
     vehicle: Any,
     mission: Any,
