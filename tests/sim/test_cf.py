@@ -8,8 +8,6 @@ standard-name table it packages), cf_xarray, and UDUNITS-2 through cf_units; and
 
 from __future__ import annotations
 
-import importlib.resources
-import os
 import shutil
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
@@ -32,15 +30,13 @@ from auvtrack.sim.result import (
     load_result,
     read_dataset,
 )
+from tests.sim._cf import HIGH, MEDIUM, TABLE, assert_same_channels, cf_check, pinned_table
 
 cf_units = pytest.importorskip("cf_units")
 cf_xarray = pytest.importorskip("cf_xarray")
 compliance_checker = pytest.importorskip("compliance_checker")
 
 OLD_FILE = Path(__file__).parent / "data" / "result-before-cf.nc"
-#: The table compliance-checker packages; the suite reads it, never the network.
-TABLE = importlib.resources.files("compliance_checker") / "data" / "cf-standard-name-table.xml"
-HIGH, MEDIUM = 3, 2
 #: Solver entries that are wall-clock times (they differ between two runs).
 TIMINGS = ("wall_time_s", "monitors_s")
 
@@ -83,36 +79,7 @@ def streamed_file(streamed: SimulationResult) -> Path:
 
 @pytest.fixture(scope="module")
 def packaged_table() -> Iterator[Path]:
-    """The standard-name table compliance-checker reads: its own, pinned (the suite
-    downloads another only for a ``standard_name_vocabulary`` it does not package, which
-    the files do not carry)."""
-    mp = pytest.MonkeyPatch()
-    mp.setenv("CF_STANDARD_NAME_TABLE", str(TABLE))
-    yield Path(str(TABLE))
-    mp.undo()
-
-
-def cf_check(path: Path, *, may_raise: bool = False) -> list[tuple[int, str, list[str]]]:
-    """The checks of compliance-checker's ``cf:1.10`` suite that ``path`` does not pass:
-    (weight, name, messages); a check that raised fails the test unless ``may_raise``
-    (it is then a high-level failure, named by its method)."""
-    from compliance_checker.runner import CheckSuite
-
-    assert os.environ["CF_STANDARD_NAME_TABLE"] == str(TABLE)
-    suite = CheckSuite()
-    suite.load_all_available_checkers()
-    ds = suite.load_dataset(str(path))
-    try:
-        groups, errors = suite.run_all(ds, ["cf:1.10"], skip_checks=[])["cf:1.10"]
-    finally:
-        ds.close()
-    assert may_raise or not errors, f"checks that raised: {errors}"
-    failed = [(HIGH, name, [repr(exc[0])]) for name, exc in errors.items()]
-    for r in groups:
-        score, out_of = r.value if isinstance(r.value, tuple) else (int(bool(r.value)), 1)
-        if score < out_of:
-            failed.append((int(r.weight), str(r.name), [str(m) for m in r.msgs]))
-    return failed
+    yield from pinned_table()
 
 
 def table_entries() -> dict[str, str]:
@@ -135,26 +102,6 @@ def assert_contained(old: Any, new: Any, where: str = "scenario") -> None:
             assert_contained(v, new[k], f"{where}.{k}")
     else:
         assert old == new, where
-
-
-def assert_same_channels(
-    a: SimulationResult, b: SimulationResult, *, same_scenario: bool = True
-) -> None:
-    np.testing.assert_array_equal(a.time, b.time)
-    assert list(a.channels) == list(b.channels)
-    for name in a.channels:
-        x, y = a.channels[name], b.channels[name]
-        np.testing.assert_array_equal(x.data, y.data, err_msg=name)
-        assert x.data.dtype == y.data.dtype, name
-        assert (x.units, x.dims, x.description) == (y.units, y.dims, y.description), name
-        if x.time is None:
-            assert y.time is None, name
-        else:
-            np.testing.assert_array_equal(x.time, np.asarray(y.time), err_msg=name)
-    assert a.coords == b.coords
-    assert (a.status, a.message, a.seed) == (b.status, b.message, b.seed)
-    if same_scenario:
-        assert a.scenario == b.scenario
 
 
 # ------------------------------------------------------------------------ the CF check
@@ -390,31 +337,3 @@ def test_a_file_missing_a_component_is_an_error(saved: Path, tmp_path: Path) -> 
         cut = ds.load().drop_vars("eta_n_theta")
     with pytest.raises(ValueError, match=r"channel 'eta_n': the file has the components"):
         channel_dataset(cut)
-
-
-def test_a_faulted_run_with_detection_and_constrained_allocation_passes_and_round_trips(
-    tmp_path: Path, packaged_table: Path
-) -> None:
-    """The channels of issue 20 (``fault_gain_known``, ``alloc_active``) and the
-    ``solver["attainable"]`` record: streamed as ``auvtrack run`` writes them, the file
-    fails no check, and it loads back to the run."""
-    spec, _ = load_scenario(
-        "paper-case-study",
-        [
-            "duration=1.0",
-            'actuators.mode="static"',
-            'actuators.allocation={ method = "constrained" }',
-            'actuators.detector={ kind = "ideal", delay = 0.2 }',
-            'faults=[{ time = 0.3, thruster = 2, kind = "off" }]',
-        ],
-    )
-    parts = build(spec)
-    path = tmp_path / ".result.nc.running"
-    run = simulate(
-        parts["vehicle"], parts["mission"], parts["controller"], **parts["kwargs"], stream=path
-    )
-    assert "fault_gain_known" in run.channels and "alloc_active" in run.channels
-    assert run.solver["attainable"]["segments"][0]["from_s"] == 0.3
-    final = run.save(tmp_path / "result.nc")
-    assert cf_check(final) == []
-    assert_same_channels(load_result(final), run)

@@ -9,6 +9,8 @@ the loop's code."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -20,11 +22,13 @@ from auvtrack.actuators.allocation import AllocationSpec
 from auvtrack.actuators.constrained import AT_HI, AT_LO, FIXED, FREE
 from auvtrack.actuators.faults import FaultDetectorSpec, ThrusterFault, detected_table
 from auvtrack.errors import ConfigError
-from auvtrack.experiments.scenario import ScenarioSpec
+from auvtrack.experiments.scenario import ScenarioSpec, build, load_scenario
 from auvtrack.io.config import validate
 from auvtrack.sim.actuation import ActuatorSetup
 from auvtrack.sim.engine import InitialState, simulate
 from auvtrack.sim.integrators import RK4
+from auvtrack.sim.result import load_result
+from tests.sim._cf import assert_same_channels, cf_check, pinned_table
 
 THRUST = (600.0, 100.0, 300.0, 0.0, 40.0, 20.0)  # inside the limits, also with one off
 T_FAULT = 0.3
@@ -170,9 +174,7 @@ def test_constrained_beyond_the_limits_matches_bounded_least_squares(rexrov: Any
 
 def test_constrained_with_a_detected_fault_fixes_the_lost_thruster(rexrov: Any) -> None:
     det = FaultDetectorSpec(kind="ideal", delay=DELAY)
-    r = _run(
-        rexrov, faults=_off(), detector=det, allocation=AllocationSpec(method="constrained")
-    )
+    r = _run(rexrov, faults=_off(), detector=det, allocation=AllocationSpec(method="constrained"))
     known = r.time >= T_FAULT + DELAY
     state = np.asarray(r["alloc_active"])
     assert np.all(state[known, OFF] == FIXED) and np.all(state[~known, OFF] == FREE)
@@ -312,3 +314,39 @@ def test_attainable_report_after_a_fault_is_the_svd_and_the_linear_program() -> 
     r2 = _run(veh, thrust=tuple(0.2 * inside), faults=faults)
     assert r2.solver["attainable"]["outside"] == []
     assert "unattainable" not in run_outcome(r2.to_xarray(), scenario={}).warnings
+
+
+# ------------------------------------------- the issue's channels in a CF-1.10 result file
+
+
+@pytest.fixture(scope="module")
+def packaged_table() -> Iterator[Path]:
+    yield from pinned_table()
+
+
+def test_a_faulted_run_with_detection_and_constrained_allocation_passes_and_round_trips(
+    tmp_path: Path, packaged_table: Path
+) -> None:
+    """The channels of issue 20 (``fault_gain_known``, ``alloc_active``) and the
+    ``solver["attainable"]`` record: streamed as ``auvtrack run`` writes them, the file
+    fails no check, and it loads back to the run."""
+    spec, _ = load_scenario(
+        "paper-case-study",
+        [
+            "duration=1.0",
+            'actuators.mode="static"',
+            'actuators.allocation={ method = "constrained" }',
+            'actuators.detector={ kind = "ideal", delay = 0.2 }',
+            'faults=[{ time = 0.3, thruster = 2, kind = "off" }]',
+        ],
+    )
+    parts = build(spec)
+    path = tmp_path / ".result.nc.running"
+    run = simulate(
+        parts["vehicle"], parts["mission"], parts["controller"], **parts["kwargs"], stream=path
+    )
+    assert "fault_gain_known" in run.channels and "alloc_active" in run.channels
+    assert run.solver["attainable"]["segments"][0]["from_s"] == 0.3
+    final = run.save(tmp_path / "result.nc")
+    assert cf_check(final) == []
+    assert_same_channels(load_result(final), run)
