@@ -600,8 +600,8 @@ def test_gate_rejects_an_outlier_and_counts_it() -> None:
 def test_static_biases_converge_within_three_sigma(told_bias_known: bool) -> None:
     """At rest and level, with constant biases of about one initial sigma, the bias
     estimates end within 3 sigma of the true biases (the heading and the vertical channel
-    make a_z, g_x, g_y, g_z observable: their sigma falls); a filter told the biases are
-    known (P0 1e-4 of the true uncertainty) ends outside."""
+    make a_z, g_x, g_y, g_z observable: their sigma falls; a_x, a_y are not, at rest);
+    a filter told the biases are known (P0 1e-4 of the true uncertainty) ends outside."""
     specs = sensor_specs()
     b0 = np.array([4e-3, -6e-3, 8e-3, 6e-5, -8e-5, 5e-5])
     data = make_data(at_rest, 120.0, 9, specs, b0)
@@ -619,8 +619,11 @@ def test_static_biases_converge_within_three_sigma(told_bias_known: bool) -> Non
         assert np.any(np.abs(err) > 3 * sig)
         return
     np.testing.assert_array_less(np.abs(err), 3 * sig)
+    sig0 = np.sqrt(np.diag(p0)[9:])
     observable = [2, 3, 4, 5]
-    assert np.all(sig[observable] < 0.3 * np.sqrt(np.diag(p0)[9:][observable]))
+    assert np.all(sig[observable] < 0.3 * sig0[observable])
+    # a_x, a_y are not separable from pitch and roll at rest: their sigma stays near P0's
+    assert np.all(sig[:2] > 0.9 * sig0[:2])
 
 
 # -------------------------------------------------------------------------- bad input
