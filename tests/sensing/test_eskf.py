@@ -15,6 +15,7 @@ import dataclasses
 import math
 from collections.abc import Callable
 from functools import cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,17 +30,19 @@ from auvtrack.io.config import validate
 from auvtrack.sensing import (
     Compass,
     Dvl,
+    Gnss,
     Imu,
     PressureSensor,
     Usbl,
     load_compass_spec,
     load_dvl_spec,
+    load_gnss_spec,
     load_imu_spec,
     load_pressure_spec,
     load_usbl_spec,
 )
 from auvtrack.sensing import eskf as ek
-from auvtrack.sensing.eskf_spec import EskfSpec, eskf_spec
+from auvtrack.sensing.eskf_spec import EskfSpec, eskf_spec, load_eskf_spec
 from auvtrack.sensing.spec import DvlSpec, ImuSpec, PressureSpec, UsblSpec
 
 G = 9.81
@@ -77,7 +80,15 @@ def sensor_specs() -> dict[str, Any]:
     pressure = _upd(load_pressure_spec("ms5837-30ba"), resolution=0.0)
     compass = _upd(load_compass_spec("hmr3200"), rate_hz=5.0, resolution_deg=0.0)
     usbl = _upd(load_usbl_spec("evologics-s2cr-18-34"), dropout_probability=0.0)
-    return {"imu": imu, "dvl": dvl, "pressure": pressure, "compass": compass, "usbl": usbl}
+    gnss = _upd(load_gnss_spec("neo-m8n"), mount={"lever_arm_b": (0.1, 0.05, -0.8)})
+    return {
+        "imu": imu,
+        "dvl": dvl,
+        "pressure": pressure,
+        "compass": compass,
+        "usbl": usbl,
+        "gnss": gnss,
+    }
 
 
 def noise_free(specs: dict[str, Any]) -> dict[str, Any]:
@@ -88,6 +99,7 @@ def noise_free(specs: dict[str, Any]) -> dict[str, Any]:
         "dvl": _upd(specs["dvl"], beam_noise=0.0),
         "pressure": _upd(specs["pressure"], noise=0.0),
         "compass": _upd(specs["compass"], noise_deg=0.0),
+        "gnss": _upd(specs["gnss"], sigma_horizontal=0.0, sigma_vertical=0.0),
         "usbl": _upd(
             specs["usbl"],
             sigma_floor=0.0,
@@ -206,6 +218,7 @@ def filter_for(specs: dict[str, Any], **kw: Any) -> ek.Eskf:
         pressure=specs["pressure"],
         compass=specs["compass"],
         usbl=specs["usbl"],
+        gnss=specs["gnss"],
     )
 
 
@@ -331,16 +344,18 @@ def _sensor_reading(kind: str, x: np.ndarray, u: np.ndarray, nf: dict[str, Any])
     if kind == "heading":
         return Compass.from_spec(nf["compass"]).record(rpy[2:], seed=0).heading
     row = np.concatenate([rpy, p_o])[None]
+    if kind == "gnss":
+        return Gnss.from_spec(nf["gnss"]).record(row, seed=0).fix_n[0]
     return Usbl.from_spec(nf["usbl"]).record(row, seed=0).fix_n[0]
 
 
-@pytest.mark.parametrize("kind", ["dvl", "depth", "heading", "usbl"])
+@pytest.mark.parametrize("kind", ["dvl", "depth", "heading", "usbl", "gnss"])
 def test_measurement_model_and_jacobian_against_the_sensor_models(kind: str) -> None:
     """h(x) equals the noise-free sensor model's reading at the truth x describes (lever
     arms and mountings included), and H its central-difference derivative in the error
     state."""
     x, u, eskf = _state_and_input(seed=5)
-    x[2] = 20.0  # under water
+    x[2] = -2.0 if kind == "gnss" else 20.0  # the antenna in the air, the others in water
     nf = noise_free(sensor_specs())
     kind_id = ek.KINDS.index(kind)
     z_hat, h_mat, r_mat = np.empty(3), np.empty((3, 15)), np.empty((3, 3))
@@ -359,13 +374,13 @@ def test_measurement_model_and_jacobian_against_the_sensor_models(kind: str) -> 
     np.testing.assert_allclose(h_mat[:m], num, rtol=0, atol=1e-8)
 
 
-@pytest.mark.parametrize("kind", ["dvl", "depth", "heading", "usbl"])
+@pytest.mark.parametrize("kind", ["dvl", "depth", "heading", "usbl", "gnss"])
 def test_update_against_filterpy(kind: str) -> None:
     """The Joseph-form update, the error estimate and the NIS against filterpy's
     ExtendedKalmanFilter.update on the same P, H, R and reading, to 1e-9."""
     rng = np.random.default_rng(11 + ek.KINDS.index(kind))
     x, u, eskf = _state_and_input(seed=7)
-    x[2] = 20.0
+    x[2] = -2.0 if kind == "gnss" else 20.0
     kind_id = ek.KINDS.index(kind)
     a = (
         rng.normal(size=(15, 15))
@@ -646,6 +661,17 @@ def test_bad_spec_names_the_key(data: dict[str, Any], key: str) -> None:
     with pytest.raises(ConfigError, match=f"key '{key}'") as info:
         eskf_spec(data, file="eskf.toml")
     assert info.value.key == key
+
+
+def test_filter_file_loads_and_a_bad_one_names_file_and_key(tmp_path: Path) -> None:
+    good = tmp_path / "eskf.toml"
+    good.write_text("rate_hz = 10.0\ngate_probability = 0.999\n[initial]\nyaw_deg = 2.0\n")
+    spec = load_eskf_spec(good)
+    assert (spec.rate_hz, spec.gate_probability, spec.initial.yaw_deg) == (10.0, 0.999, 2.0)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("rate_hz = 10.0\n[initial]\nyaw = 2.0\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml.*key 'initial\.yaw'"):
+        load_eskf_spec(bad)
 
 
 def test_bad_run_input_names_the_key() -> None:
