@@ -421,7 +421,6 @@ def test_update_against_filterpy(kind: str) -> None:
         dx,
         np.empty((15, 15)),
         np.empty((15, 15)),
-        np.empty((15, 9)),
     )
     assert ok
     np.testing.assert_allclose(dx, kf.x[:, 0], rtol=1e-9, atol=1e-9 * np.abs(kf.x).max())

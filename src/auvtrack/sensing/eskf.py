@@ -191,12 +191,49 @@ def _symmetrise(p: np.ndarray) -> None:
             p[j, i] = m
 
 
+@njit(cache=True, error_model="numpy")
+def _mat3(params: np.ndarray, off: int, out: np.ndarray) -> None:
+    """out (3, 3) = params[off : off + 9] read row-major (explicit loops: slice assignment
+    and reshape cost numba much more compile time)."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = params[off + 3 * i + j]
+
+
+@njit(cache=True, error_model="numpy")
+def _zero2(a: np.ndarray) -> None:
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            a[i, j] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _save(x: np.ndarray, p: np.ndarray, bx: np.ndarray, bp: np.ndarray, slot: int) -> None:
+    """Ring-buffer slot <- (x, P)."""
+    for i in range(N_NOMINAL):
+        bx[slot, i] = x[i]
+    for i in range(N_ERROR):
+        for j in range(N_ERROR):
+            bp[slot, i, j] = p[i, j]
+
+
+@njit(cache=True, error_model="numpy")
+def _load(x: np.ndarray, p: np.ndarray, bx: np.ndarray, bp: np.ndarray, slot: int) -> None:
+    """(x, P) <- ring-buffer slot."""
+    for i in range(N_NOMINAL):
+        x[i] = bx[slot, i]
+    for i in range(N_ERROR):
+        for j in range(N_ERROR):
+            p[i, j] = bp[slot, i, j]
+
+
 # -------------------------------------------------------------------------------- predict
 @njit(cache=True, error_model="numpy")
 def error_dynamics(x: np.ndarray, u: np.ndarray, params: np.ndarray, f_mat: np.ndarray) -> None:
     """F (15, 15) of the error state at nominal state x (16,) and IMU reading u (6,):
     f_s [m/s^2] then omega_s [rad/s], sensor frame (module docstring)."""
-    rbs = params[P_RBS : P_RBS + 9].reshape(3, 3)
+    rbs = np.empty((3, 3))
+    _mat3(params, P_RBS, rbs)
     r = np.empty((3, 3))
     quat_to_rotation(x[6:10], r)
     fb = np.zeros(3)
@@ -205,7 +242,7 @@ def error_dynamics(x: np.ndarray, u: np.ndarray, params: np.ndarray, f_mat: np.n
         for j in range(3):
             fb[i] += rbs[i, j] * (u[j] - x[10 + j])
             wb[i] += rbs[i, j] * (u[3 + j] - x[13 + j])
-    f_mat[:, :] = 0.0
+    _zero2(f_mat)
     for i in range(3):
         f_mat[i, 3 + i] = 1.0
     # -R [f_b]x : column j of [f_b]x is f_b x e_j
@@ -252,7 +289,8 @@ def mechanise(x: np.ndarray, u: np.ndarray, params: np.ndarray) -> None:
     """The nominal state x (16,) at t + dt from x at t and the reading u (6,) of t, held
     (module docstring); in place."""
     dt, g = params[P_DT], params[P_G]
-    rbs = params[P_RBS : P_RBS + 9].reshape(3, 3)
+    rbs = np.empty((3, 3))
+    _mat3(params, P_RBS, rbs)
     fb = np.zeros(3)
     wb = np.zeros(3)
     for i in range(3):
@@ -317,16 +355,19 @@ def measure(
     R (3, 3) are written in their first m rows. docs/estimation.md gives each h and H."""
     r = np.empty((3, 3))
     quat_to_rotation(x[6:10], r)
-    h_mat[:, :] = 0.0
-    r_mat[:, :] = 0.0
+    _zero2(h_mat)
+    _zero2(r_mat)
     scale = params[P_R_SCALE]
     lv = np.empty(3)
     rl = np.empty((3, 3))
     if kind == KIND_DVL:
         # z = R_ds^T (R^T v + omega_b x l)
-        rbs = params[P_RBS : P_RBS + 9].reshape(3, 3)
-        rds = params[P_RBS_DVL : P_RBS_DVL + 9].reshape(3, 3)
-        lv[:] = params[P_L_DVL : P_L_DVL + 3]
+        rbs = np.empty((3, 3))
+        rds = np.empty((3, 3))
+        _mat3(params, P_RBS, rbs)
+        _mat3(params, P_RBS_DVL, rds)
+        for i in range(3):
+            lv[i] = params[P_L_DVL + i]
         wb = np.zeros(3)
         vb = np.zeros(3)
         for i in range(3):
@@ -364,7 +405,8 @@ def measure(
         return 3
     if kind == KIND_DEPTH:
         # z = p_z + (R l)_z ; dtheta -> -(R [l]x)_z
-        lv[:] = params[P_L_P : P_L_P + 3]
+        for i in range(3):
+            lv[i] = params[P_L_P + i]
         _skew_times(r, lv, rl)
         z_hat[0] = x[2] + r[2, 0] * lv[0] + r[2, 1] * lv[1] + r[2, 2] * lv[2]
         h_mat[0, 2] = 1.0
@@ -382,7 +424,8 @@ def measure(
         return 1
     # USBL, GNSS: z = p + R l ; dtheta -> -R [l]x
     base = P_L_USBL if kind == KIND_USBL else P_L_GNSS
-    lv[:] = params[base : base + 3]
+    for i in range(3):
+        lv[i] = params[base + i]
     _skew_times(r, lv, rl)
     d2 = 0.0
     for i in range(3):
@@ -427,17 +470,17 @@ def _inverse_small(s: np.ndarray, m: int, out: np.ndarray) -> None:
 @njit(cache=True, error_model="numpy")
 def kalman_update(
     p: np.ndarray, y: np.ndarray, h_mat: np.ndarray, r_mat: np.ndarray, m: int,
-    threshold: float, dx: np.ndarray, w1: np.ndarray, w2: np.ndarray, small: np.ndarray,
+    threshold: float, dx: np.ndarray, w1: np.ndarray, w2: np.ndarray,
 ) -> tuple[bool, float]:  # fmt: skip
     """The Kalman update of the error state (prior dx = 0) for the innovation y (m,):
     S = H P H^T + R, NIS = y^T S^-1 y; when NIS <= threshold, K = P H^T S^-1, dx = K y and
     P <- (I - K H) P (I - K H)^T + K R K^T (Joseph form), symmetrised; otherwise P and dx
-    are left (dx = 0). Returns (accepted, NIS). w1, w2 (15, 15), small (15, 9) scratch."""
+    are left (dx = 0). Returns (accepted, NIS). w1, w2 (15, 15) scratch."""
     n = p.shape[0]
-    pht = small[:, 0:3]
-    kk = small[:, 3:6]
-    s = small[0:3, 6:9]
-    si = small[3:6, 6:9]
+    pht = np.empty((n, 3))
+    kk = np.empty((n, 3))
+    s = np.empty((3, 3))
+    si = np.empty((3, 3))
     for i in range(n):
         for a in range(m):
             acc = 0.0
@@ -455,7 +498,8 @@ def kalman_update(
     for a in range(m):
         for b in range(m):
             nis += y[a] * si[a, b] * y[b]
-    dx[:] = 0.0
+    for i in range(n):
+        dx[i] = 0.0
     if not nis <= threshold:
         return False, nis
     for i in range(n):
@@ -474,7 +518,7 @@ def kalman_update(
             for a in range(m):
                 acc -= kk[i, a] * pht[j, a]
             w1[i, j] = acc
-    th = small[:, 0:3]  # P H^T is no longer needed
+    th = pht  # P H^T is no longer needed
     for i in range(n):
         for a in range(m):
             acc = 0.0
@@ -544,7 +588,7 @@ def _updates_at(
     mz: np.ndarray, maux: np.ndarray, mkind: np.ndarray, mdeliver: np.ndarray,
     applicable: np.ndarray, first: np.ndarray, innov: np.ndarray, nis: np.ndarray,
     status: np.ndarray, z_hat: np.ndarray, h_mat: np.ndarray, r_mat: np.ndarray,
-    y: np.ndarray, dx: np.ndarray, w1: np.ndarray, w2: np.ndarray, small: np.ndarray,
+    y: np.ndarray, dx: np.ndarray, w1: np.ndarray, w2: np.ndarray,
 ) -> None:  # fmt: skip
     """Apply, in their canonical order, the readings stamped at ``step`` that are delivered
     by IMU instant ``known``."""
@@ -559,7 +603,7 @@ def _updates_at(
             two_pi = 2.0 * math.pi
             y[0] = (y[0] + math.pi) - two_pi * math.floor((y[0] + math.pi) / two_pi) - math.pi
         thr = params[P_THR1] if m == 1 else params[P_THR3]
-        ok, e = kalman_update(p, y, h_mat, r_mat, m, thr, dx, w1, w2, small)
+        ok, e = kalman_update(p, y, h_mat, r_mat, m, thr, dx, w1, w2)
         for a in range(m):
             innov[i, a] = y[a]
         nis[i] = e
@@ -610,21 +654,25 @@ def eskf_run(
         Receive each applicable reading's innovation, NIS and status (ACCEPTED/REJECTED).
     """
     n = imu.shape[0]
-    x = x0.copy()
-    p = p0.copy()
+    x = np.empty(N_NOMINAL)
+    p = np.empty((N_ERROR, N_ERROR))
+    bx = np.empty((history, N_NOMINAL))
+    bp = np.empty((history, N_ERROR, N_ERROR))
+    for i in range(N_NOMINAL):
+        x[i] = x0[i]
+    for i in range(N_ERROR):
+        for j in range(N_ERROR):
+            p[i, j] = p0[i, j]
     q_diag = np.zeros(N_ERROR)
     for i in range(3):
         q_diag[3 + i] = params[P_NA2]
         q_diag[6 + i] = params[P_NG2]
         q_diag[9 + i] = params[P_QBA]
         q_diag[12 + i] = params[P_QBG]
-    bx = np.empty((history, N_NOMINAL))
-    bp = np.empty((history, N_ERROR, N_ERROR))
     w1 = np.empty((N_ERROR, N_ERROR))
     w2 = np.empty((N_ERROR, N_ERROR))
     w3 = np.empty((N_ERROR, N_ERROR))
     w4 = np.empty((N_ERROR, N_ERROR))
-    small = np.empty((N_ERROR, 9))
     z_hat = np.empty(3)
     h_mat = np.empty((3, N_ERROR))
     r_mat = np.empty((3, 3))
@@ -633,25 +681,20 @@ def eskf_run(
     for k in range(n):
         if k > 0:
             predict(x, p, imu[k - 1], params, q_diag, w1, w2, w3, w4)
-        slot = k % history
-        bx[slot, :] = x
-        bp[slot, :, :] = p
+        _save(x, p, bx, bp, k % history)
         j = rollback[k]
         if j < k:
-            x[:] = bx[j % history]
-            p[:, :] = bp[j % history]
+            _load(x, p, bx, bp, j % history)
             for m in range(j, k):
                 _updates_at(m, k, x, p, imu[m], params, mz, maux, mkind, mdeliver, applicable,
-                            first, innov, nis, status, z_hat, h_mat, r_mat, y, dx, w1, w2,
-                            small)  # fmt: skip
+                            first, innov, nis, status, z_hat, h_mat, r_mat, y, dx, w1,
+                            w2)  # fmt: skip
                 predict(x, p, imu[m], params, q_diag, w1, w2, w3, w4)
-                bx[(m + 1) % history, :] = x
-                bp[(m + 1) % history, :, :] = p
+                _save(x, p, bx, bp, (m + 1) % history)
         _updates_at(k, k, x, p, imu[k], params, mz, maux, mkind, mdeliver, applicable, first,
-                    innov, nis, status, z_hat, h_mat, r_mat, y, dx, w1, w2, small)  # fmt: skip
+                    innov, nis, status, z_hat, h_mat, r_mat, y, dx, w1, w2)  # fmt: skip
         if k % skip == 0:
-            out_x[k // skip, :] = x
-            out_p[k // skip, :, :] = p
+            _save(x, p, out_x, out_p, k // skip)
 
 
 # ------------------------------------------------------------------------- python side
