@@ -21,7 +21,7 @@ t_k + dt with the reading of t_k held:
     a_n     = R(q Exp(omega_b dt / 2)) f_b + g_n
     p      += v dt + a_n dt^2 / 2,   v += a_n dt,   q = q Exp(omega_b dt)
 
-Error dynamics d(dx)/dt = F dx + G w (Sola 2017, eq. 237 in body-frame attitude error):
+Error dynamics d(dx)/dt = F dx + G w (Sola 2017, section 5, attitude error in body axes):
 
     d dp     = dv
     d dv     = -R [f_b]x dtheta - R R_bs db_a - R R_bs n_a
@@ -32,7 +32,7 @@ discretised with F frozen at t_k to second order, Phi = I + F dt + (F dt)^2 / 2 
 Q_d = Q dt + (F Q + Q F^T) dt^2 / 2 (the Taylor series of Van Loan's method; the tests
 compare it with scipy's expm). Updates are Joseph-form; after each, the error is injected
 into the nominal state and P is reset, P <- G P G^T with G = I - [dtheta / 2]x on the
-attitude block (Sola 2017, eq. 287).
+attitude block (Sola 2017, section 6, the reset).
 """
 
 from __future__ import annotations
@@ -546,7 +546,7 @@ def kalman_update(
 @njit(cache=True, error_model="numpy")
 def inject(x: np.ndarray, p: np.ndarray, dx: np.ndarray) -> None:
     """x <- x (+) dx and the reset P <- G P G^T, G = I - [dtheta / 2]x on the attitude block
-    (Sola 2017, eqs. 282-287); in place."""
+    (Sola 2017, section 6: injection and reset); in place."""
     for i in range(6):
         x[i] += dx[i]
     for i in range(6):
