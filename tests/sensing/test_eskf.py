@@ -729,3 +729,55 @@ def test_negative_noise_in_a_sensor_file_is_refused_before_the_filter() -> None:
     ]:
         with pytest.raises(ConfigError, match=f"key '{key}'"):
             validate(model, data)
+
+
+# ------------------------------------------------------------------- GNSS and helpers
+def test_gnss_fixes_apply_only_with_the_antenna_in_the_air() -> None:
+    """A vehicle diving from the surface at 0.1 m/s: the GNSS fixes of an antenna at or
+    above the surface are applied (and shrink a 10 m horizontal sigma), those of a submerged
+    antenna are invalid and not applied."""
+    specs = sensor_specs()
+    gnss = _upd(specs["gnss"], rate_hz=5.0)
+    eskf = ek.Eskf.from_specs(
+        EskfSpec(rate_hz=5.0), specs["imu"], compass=specs["compass"], gnss=gnss
+    )
+
+    def dive(t: np.ndarray) -> dict[str, np.ndarray]:
+        tr = at_rest(t, depth=0.0)
+        tr["p"][:, 2] = -0.5 + 0.1 * t
+        tr["v"][:, 2] = 0.1
+        return tr
+
+    data = make_data(dive, 20.0, 2, specs, np.zeros(6))
+    ts = np.arange(0.0, 20.0 + 1e-9, 1.0 / gnss.rate_hz)
+    m = dive(ts)
+    fixes = Gnss.from_spec(gnss).record(np.hstack([m["rpy"], m["p"]]), seed=2)
+    r_imu = np.asarray(specs["imu"].mount.lever_arm_b)
+    p, v = imu_point(data.truth, r_imu)
+    x0 = ek.nominal_state(p[0], v[0], data.truth["rpy"][0])
+    p0 = eskf.initial_covariance()
+    p0[:3, :3] *= 100.0  # 10 m: the fixes (2.1 m) dominate
+    out = ek.run_filter(eskf, data.imu, x0, P0=p0, heading=data.records["heading"], gnss=fixes)
+    antenna_depth = m["p"][:, 2] + gnss.mount.lever_arm_b[2]
+    status = out.updates["gnss"].status
+    np.testing.assert_array_equal(status[antenna_depth > 0.0], ek.INVALID)
+    assert np.all(np.isin(status[antenna_depth <= 0.0], [ek.ACCEPTED, ek.REJECTED]))
+    assert out.counts()["gnss"]["accepted"] >= 10
+    k = np.searchsorted(out.t, 2.0)
+    assert out.sigma[k, 0] < 0.2 * 10.0
+
+
+def test_euler_quaternion_and_position_of_against_scipy() -> None:
+    rng = np.random.default_rng(8)
+    rpy = rng.uniform([-np.pi, -1.5, -np.pi], [np.pi, 1.5, np.pi], size=(40, 3))
+    q = ek.quaternion_from_euler(rpy)
+    ref = Rotation.from_euler("ZYX", rpy[:, ::-1]).as_quat()[:, [3, 0, 1, 2]]
+    np.testing.assert_allclose(q * np.sign(q[:, :1] * ref[:, :1]), ref, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(ek.euler_from_quaternion(q), rpy, rtol=0, atol=1e-12)
+    x = np.hstack([rng.normal(size=(40, 3)), rng.normal(size=(40, 3)), q, np.zeros((40, 6))])
+    r_imu = np.array([0.2, -0.1, 0.1])
+    out = ek.FilterOutput(np.arange(40.0), x, np.zeros((40, 15, 15)), {}, r_imu)
+    r_b = np.array([-1.0, 0.5, 0.3])
+    want = x[:, :3] + Rotation.from_euler("ZYX", rpy[:, ::-1]).apply(r_b - r_imu)
+    np.testing.assert_allclose(out.position_of(r_b), want, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(out.position_of(r_imu), x[:, :3])
