@@ -19,7 +19,7 @@ from auvtrack.experiments.warmup import PARTS, compile_kernels
 _PROBE = r"""
 import json, sys
 from auvtrack.experiments.scenario import load_scenario, run_scenario
-from auvtrack.sim import integrators, loop, monitors, sampled
+from auvtrack.sim import integrators, loop, monitors, sampled, solver_abi
 variants = [
     ["duration=0.2"],
     ["duration=0.2", 'controller.kind="pid"'],
@@ -32,6 +32,8 @@ variants = [
     ["duration=0.2", "controller.rate_hz=50.0", "controller.delay=0.02"],
     ["duration=0.2", 'controller.kind="pid"', "controller.rate_hz=100.0",
      'actuators.mode="static"'],
+    ["duration=0.2", 'actuators.allocation={ method = "constrained" }'],
+    ["duration=0.2", 'actuators.allocation={ method = "constrained" }', "controller.rate_hz=50.0"],
 ]
 for v in variants:
     spec, _ = load_scenario("paper-case-study", v)
@@ -54,6 +56,8 @@ out = {}
 for name, k in kernels.items():
     st = k.stats
     out[name] = [sum(st.cache_misses.values()), sum(st.cache_hits.values())]
+solver = solver_abi._COMPILED[0]  # the constrained allocator's C function
+out["solver_abi"] = [1 - solver.cache_hits, solver.cache_hits]  # compiled once, or loaded
 print(json.dumps(out))
 """
 

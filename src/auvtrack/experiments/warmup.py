@@ -14,7 +14,10 @@ kernel of the loop:
 - ``sampled``: the segment driver of digital control (:mod:`auvtrack.sim.sampled`: its
   compiled segment, the sampled law's evaluation and the compiled driver over the segments,
   ``run_segments``; plain-Python controllers use the same ones), by the case study's law
-  sampled at 100 Hz (about 11 s once ``rk4_run`` is cached).
+  sampled at 100 Hz (about 11 s once ``rk4_run`` is cached);
+- ``constrained``: the constrained allocator's C function
+  (:mod:`auvtrack.sim.solver_abi`; the loop calls it through its address, so the loop's
+  kernels are the ones above), by the case study with that allocation.
 
 Every kernel has one signature for all scenarios (the context's layout does not depend on
 the controller, the actuators or the attitude), so the cache serves every run after it
@@ -43,6 +46,7 @@ PARTS: dict[str, list[str]] = {
     ],
     "engine": ["duration=0.05"],
     "sampled": ["duration=0.05", "controller.rate_hz=100.0"],
+    "constrained": ["duration=0.05", 'actuators.allocation={ method = "constrained" }'],
 }
 
 

@@ -35,8 +35,9 @@ from auvtrack.sim.loop import (
     FULL,
     STATIC,
     AllocationWork,
-    ConstrainedWork,
+    pinv_allocation_work,
 )
+from auvtrack.sim.solver_abi import solver_address
 
 
 @dataclass(frozen=True)
@@ -245,11 +246,12 @@ def allocation_work(
     setup: ActuatorSetup,
     faults: tuple[np.ndarray, np.ndarray] | None,
     t_end: float,
-) -> AllocationWork | ConstrainedWork:
+) -> AllocationWork:
     """The allocation's record in the loop context: the gains its detector reports (none
     without a detector or faults) and the known layouts with their inverses
-    (:class:`AllocationWork`); with method ``constrained`` also the bounds and the
-    problem of the spec (:class:`ConstrainedWork`)."""
+    (:class:`AllocationWork`); with method ``constrained`` also the bounds, the problem
+    of the spec and the solver's address (:func:`auvtrack.sim.solver_abi.solver_address`:
+    compiled on the first such run in a process)."""
     alloc = setup.allocator
     n = alloc.n_thrusters
     if faults is not None and setup.detector.active:
@@ -261,9 +263,7 @@ def allocation_work(
     b_pinv = np.empty((m1, n, 6))
     for j in range(m1):
         b[j], b_pinv[j] = known_right_inverse(alloc, gain[j])
-    known = AllocationWork(
-        times=np.ascontiguousarray(times), gain=np.ascontiguousarray(gain), b=b, b_pinv=b_pinv
-    )
+    known = pinv_allocation_work(np.ascontiguousarray(times), np.ascontiguousarray(gain), b, b_pinv)
     if not setup.constrained:
         return known
     f_max = np.asarray(alloc.f_max, dtype=float)
@@ -271,8 +271,7 @@ def allocation_work(
     hi = np.where(gain == 0.0, 0.0, f_max[None, :])
     problem = ConstrainedAllocator.from_allocator(alloc)
     nf, ni = work_sizes(n)
-    return ConstrainedWork(
-        *known,
+    return known._replace(
         lo=np.ascontiguousarray(lo),
         hi=np.ascontiguousarray(hi),
         wrench_w=np.ascontiguousarray(problem.wrench_weights, dtype=float),
@@ -287,4 +286,5 @@ def allocation_work(
         fwork=np.zeros(nf),
         iwork=np.zeros(ni, dtype=np.int64),
         info=np.zeros(4, dtype=np.int64),
+        solver=np.array([solver_address()], dtype=np.int64),
     )

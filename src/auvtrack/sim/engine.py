@@ -52,7 +52,6 @@ from auvtrack.sim.loop import (
     PK_ABS,
     PK_TIME,
     SPEED_GRADIENT,
-    ConstrainedWork,
 )
 from auvtrack.sim.monitors import (
     WRENCH_UNITS,
@@ -540,7 +539,7 @@ def run_loop(
                 t_log,
                 np.asarray(channels["tau_cmd_b"].data),
             )
-        if isinstance(ctx.alloc, ConstrainedWork):
+        if ctx.alloc.constrained:
             c = ctx.alloc.counts
             solver["constrained_allocation"] = {
                 "solves": int(c[AC_SOLVES]),

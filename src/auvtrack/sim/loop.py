@@ -67,9 +67,9 @@ faults             :class:`FaultTable`: the physical thruster faults, the gain k
                    (:mod:`auvtrack.actuators.faults`; no instants: no faults, k = 1)
 alloc              :class:`AllocationWork`: what the allocation knows of the faults (the
                    detected gains k_hat(t) and the layouts B diag(k_hat) with their right
-                   inverses); or :class:`ConstrainedWork`, that and the constrained
-                   allocator's bounds, arrays, warm start and counters
-                   (``flags[F_ALLOC]``: 0 pseudo-inverse, 1 constrained)
+                   inverses) and, for the constrained allocation, its bounds, arrays, warm
+                   start, counters and the solver's address (``flags[F_ALLOC]``: 0
+                   pseudo-inverse, 1 constrained)
 =================  ==========================================================================
 
 Cost. The right-hand side runs millions of times per run, and its arithmetic is a few
@@ -100,11 +100,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
-from numba.extending import overload
 
 from auvtrack.actuators import observer as obs
 from auvtrack.actuators.allocation import ATTAINED_RTOL, SAT_CLIP, SAT_NONE, SAT_SCALE, saturate
-from auvtrack.actuators.constrained import STATUS_MAX_ITER, allocate_constrained
+from auvtrack.actuators.constrained import STATUS_MAX_ITER
 from auvtrack.actuators.thruster import axial_inflow, static_inverse, static_thrust
 from auvtrack.control import speed_gradient as sg
 from auvtrack.control.base import EXTERNAL, OPEN_LOOP, PID, SPEED_GRADIENT
@@ -115,6 +114,7 @@ from auvtrack.dynamics.kinematics import rotation_nb
 from auvtrack.dynamics.schedules import PackedSchedule, schedule_value
 from auvtrack.guidance.reference import reference_eval
 from auvtrack.sim.borrow import borrow
+from auvtrack.sim.solver_abi import call_solver
 
 __all__ = ["EXTERNAL", "OPEN_LOOP", "PID", "SAT_CLIP", "SAT_NONE", "SAT_SCALE", "SPEED_GRADIENT"]
 
@@ -258,37 +258,27 @@ def no_faults(n_thr: int) -> FaultTable:
 
 
 class AllocationWork(NamedTuple):
-    """What the allocation knows of the faults, for the (weighted) pseudo-inverse
-    (:func:`auvtrack.sim.actuation.allocation_work` builds it).
+    """What the allocation knows of the faults, and the constrained allocator's problem
+    (:func:`auvtrack.sim.actuation.allocation_work` builds it). One type for both methods
+    (``flags[F_ALLOC]``), so that the loop is compiled once for every run: the constrained
+    solver is called through its address (``solver``, :mod:`auvtrack.sim.solver_abi`),
+    not compiled into the loop.
 
     ``times`` (m,) [s]: the instants at which the known gains k_hat change (a detector's
     reports; none: the healthy layout throughout); ``gain`` (m + 1, n): k_hat on each
     segment (right-continuous, as :class:`FaultTable`); ``b`` (m + 1, 6, n) = B diag(k_hat)
     and ``b_pinv`` (m + 1, n, 6) its (weighted) right inverse (row 0: the healthy B and
-    B^+ exactly)."""
+    B^+ exactly).
 
-    times: np.ndarray
-    gain: np.ndarray
-    b: np.ndarray
-    b_pinv: np.ndarray
-
-    def mutable(self) -> tuple[np.ndarray, ...]:
-        """The arrays a call changes (none)."""
-        return ()
-
-
-class ConstrainedWork(NamedTuple):
-    """:class:`AllocationWork` and the constrained allocator's arrays, for
-    ``flags[F_ALLOC]`` = ALLOC_CONSTRAINED. A distinct type, so that the loop of a run
-    without the constrained allocation is compiled without it (:func:`_constrained_stage`).
-
+    The constrained allocation's (empty, and ``solver`` 0, for the pseudo-inverse):
     ``lo``, ``hi`` (m + 1, n): the bounds on each segment ([-f_max, f_max], [0, 0] for a
     thruster known to be off). ``wrench_w`` (6,), ``levels`` (6,) int, ``effort_w`` (n,),
     ``max_iter`` (1,) int: the problem
     (:func:`auvtrack.actuators.constrained.allocate_constrained`). Mutable: ``f_last`` (n,),
     ``state`` (n,) int and ``tau_last`` (6,) the last solution, its working set and wrench,
     ``key`` (1,) int the segment it was solved on (-1: none yet), ``counts`` (3,) int
-    (AC_*), and the solver's workspaces ``fwork``, ``iwork``, ``info``."""
+    (AC_*), and the solver's workspaces ``fwork``, ``iwork``, ``info``; ``solver`` (1,) int:
+    the address of the solver's C function in this process."""
 
     times: np.ndarray
     gain: np.ndarray
@@ -308,21 +298,56 @@ class ConstrainedWork(NamedTuple):
     fwork: np.ndarray
     iwork: np.ndarray
     info: np.ndarray
+    solver: np.ndarray
+
+    @property
+    def constrained(self) -> bool:
+        """Whether this is the constrained allocation's record (it has a solver)."""
+        return bool(self.solver[0] != 0)
 
     def mutable(self) -> tuple[np.ndarray, ...]:
         """The arrays a call changes (to save and restore around a recording pass)."""
         return (self.f_last, self.state, self.tau_last, self.key, self.counts)
 
 
+def pinv_allocation_work(
+    times: np.ndarray, gain: np.ndarray, b: np.ndarray, b_pinv: np.ndarray
+) -> AllocationWork:
+    """The record of the (weighted) pseudo-inverse on these known layouts: the constrained
+    allocator's arrays empty and no solver."""
+    m1 = gain.shape[0]
+    return AllocationWork(
+        times=times,
+        gain=gain,
+        b=b,
+        b_pinv=b_pinv,
+        lo=np.zeros((m1, 0)),
+        hi=np.zeros((m1, 0)),
+        wrench_w=np.zeros(0),
+        levels=np.zeros(0, dtype=np.int64),
+        effort_w=np.zeros(0),
+        max_iter=np.zeros(1, dtype=np.int64),
+        f_last=np.zeros(0),
+        state=np.zeros(0, dtype=np.int64),
+        tau_last=np.zeros(0),
+        key=np.array([-1], dtype=np.int64),
+        counts=np.zeros(3, dtype=np.int64),
+        fwork=np.zeros(0),
+        iwork=np.zeros(0, dtype=np.int64),
+        info=np.zeros(4, dtype=np.int64),
+        solver=np.zeros(1, dtype=np.int64),
+    )
+
+
 def no_allocation_work(b: np.ndarray, b_pinv: np.ndarray, f_max: np.ndarray) -> AllocationWork:
     """The allocation of a run that knows of no fault and allocates by the pseudo-inverse:
     one segment, the healthy B and B^+."""
     n = f_max.shape[0]
-    return AllocationWork(
-        times=np.zeros(0),
-        gain=np.ones((1, n)),
-        b=np.ascontiguousarray(b, dtype=float).reshape(1, 6, n).copy(),
-        b_pinv=np.ascontiguousarray(b_pinv, dtype=float).reshape(1, n, 6).copy(),
+    return pinv_allocation_work(
+        np.zeros(0),
+        np.ones((1, n)),
+        np.ascontiguousarray(b, dtype=float).reshape(1, 6, n).copy(),
+        np.ascontiguousarray(b_pinv, dtype=float).reshape(1, n, 6).copy(),
     )
 
 
@@ -355,7 +380,7 @@ class LoopContext(NamedTuple):
     plant_ws: np.ndarray
     va_zero: np.ndarray
     faults: FaultTable
-    alloc: AllocationWork | ConstrainedWork
+    alloc: AllocationWork
 
 
 def _empty_peak(n_thr: int) -> np.ndarray:
@@ -407,7 +432,7 @@ def make_context(
     n_ctrl: int = 0,
     sampled: bool = False,
     faults: tuple[np.ndarray, np.ndarray] | None = None,
-    alloc: AllocationWork | ConstrainedWork | None = None,
+    alloc: AllocationWork | None = None,
     alloc_method: int = ALLOC_PINV,
 ) -> LoopContext:
     """The context of :func:`system_rhs` (:class:`LoopContext`; the module docstring).
@@ -457,8 +482,8 @@ def make_context(
             raise ValueError("thruster faults need thrusters (not ideal actuators)")
     if alloc is None:
         alloc = no_allocation_work(act[0], act[1], act[2])
-    if (alloc_method == ALLOC_CONSTRAINED) != isinstance(alloc, ConstrainedWork):
-        raise ValueError("the constrained allocation needs its ConstrainedWork, and only it")
+    if (alloc_method == ALLOC_CONSTRAINED) != alloc.constrained:
+        raise ValueError("the constrained allocation needs its solver's record, and only it")
     if alloc.gain.shape != (alloc.times.shape[0] + 1, n_thr):
         raise ValueError("the known gains must be (number of instants + 1, thrusters)")
     ref = tuple(np.ascontiguousarray(a, dtype=float).copy() for a in reference)
@@ -585,21 +610,25 @@ def _constrained(j: int, al: Any, sig: np.ndarray) -> None:
     else:
         for a in range(6):
             tau_last[a] = sig[SIG_TAU_CMD + a]
-        status = allocate_constrained(
-            tau_last,
-            b,
-            al.wrench_w,
-            al.levels,
-            al.effort_w,
-            al.lo[j],
-            al.hi[j],
-            key[0] == j,
+        status = call_solver(
+            al.solver[0],
+            tau_last.ctypes.data,
+            b.ctypes.data,
+            al.wrench_w.ctypes.data,
+            al.levels.ctypes.data,
+            al.effort_w.ctypes.data,
+            al.lo[j].ctypes.data,
+            al.hi[j].ctypes.data,
+            np.int64(1 if key[0] == j else 0),
             al.max_iter[0],
-            f_last,
-            state,
-            al.fwork,
-            al.iwork,
-            al.info,
+            f_last.ctypes.data,
+            state.ctypes.data,
+            al.fwork.ctypes.data,
+            al.iwork.ctypes.data,
+            al.info.ctypes.data,
+            np.int64(n_thr),
+            np.int64(al.fwork.shape[0]),
+            np.int64(al.iwork.shape[0]),
         )
         key[0] = j
         counts[AC_SOLVES] += 1
@@ -626,30 +655,6 @@ def _constrained(j: int, al: Any, sig: np.ndarray) -> None:
             sig[SIG_DEFICIT + i] = 0.0
     else:
         sig[SIG_SCALE] = min(math.sqrt(n_del / n_tau), 1.0 - 1e-12)
-
-
-def _constrained_stage(j: int, al: Any, sig: np.ndarray) -> None:
-    """:func:`_constrained` when ``al`` is a :class:`ConstrainedWork`; nothing (compiled
-    to nothing) for an :class:`AllocationWork`, whose runs never take this branch: the
-    loop of a run without the constrained allocation does not compile the solver."""
-    if isinstance(al, ConstrainedWork):
-        _constrained(j, al, sig)
-
-
-@overload(_constrained_stage, jit_options={"cache": True})
-def _constrained_stage_impl(j: Any, al: Any, sig: Any) -> Any:
-    if getattr(al, "instance_class", None) is ConstrainedWork:
-
-        # the same parameters as the typing function (numba compares their annotations)
-        def solve(j: Any, al: Any, sig: Any) -> Any:
-            _constrained(j, al, sig)
-
-        return solve
-
-    def nothing(j: Any, al: Any, sig: Any) -> Any:
-        return None
-
-    return nothing
 
 
 @njit(cache=True, inline="always")
@@ -866,7 +871,7 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
             j = _segment(side, a_times)
             b_k, b_kp = al.b[j], al.b_pinv[j]
         if constrained and not direct:
-            _constrained_stage(j, al, sig)
+            _constrained(j, al, sig)
         else:
             _allocation(sat_mode, b_k, b_kp, f_max, direct, f_cmd, sig)
     nu = x[6:12] if attitude == EULER else x[7:13]
