@@ -5,27 +5,40 @@ sloshing between them), U(0) = 0, every baseline at the paper's bandwidth
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 
+from auvtrack.control.computed_torque import ComputedTorque
+from auvtrack.control.pid import PID, matched_pid_gains
+from auvtrack.control.speed_gradient import SpeedGradient
 from auvtrack.dynamics.vehicle import load_vehicle
 from auvtrack.errors import ConfigError
-from auvtrack.experiments.compare import compare, settling_time
-from auvtrack.guidance import load_mission
-from auvtrack.sim.actuation import ActuatorSetup
-from auvtrack.sim.integrators import RK4
+from auvtrack.experiments.compare import (
+    CONTENDERS,
+    compare,
+    contender_table,
+    scenario_with,
+    settling_time,
+)
+from auvtrack.experiments.scenario import build, vehicle_gains
+
+#: The comparison's base scenario: the RexROV on its sampling mission, allocation with
+#: saturation, RK4 at 5 ms (what ``auvtrack compare`` runs by default).
+BASE = {
+    "vehicle": "rexrov",
+    "mission": "sampling",
+    "actuators": {"mode": "allocated"},
+    "integrator": {"kind": "rk4", "dt": 0.005},
+}
 
 
 @pytest.fixture(scope="module")
 def table():
-    veh = load_vehicle("rexrov")
     rows, results = compare(
-        veh,
-        load_mission("sampling"),
+        BASE,
         contenders=["adaptive", "adaptive-fast", "no-adaptation", "computed-torque", "pid"],
-        actuators=ActuatorSetup.build(veh),
-        integrator=RK4(dt=0.005),
     )
     return {r.name: r for r in rows}, results
 
@@ -86,4 +99,61 @@ def test_settling_time_definition() -> None:
 
 def test_unknown_contender_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match="allowed: adaptive"):
-        compare(load_vehicle("rexrov"), load_mission("sampling"), contenders=["lqr"])
+        compare(BASE, contenders=["lqr"])
+    with pytest.raises(ConfigError, match="each contender gives its own") as exc:
+        compare({**BASE, "controller": {"kind": "pid"}}, contenders=["pid"])
+    assert exc.value.key == "controller"
+
+
+def _reference_controller(name: str, v: Any) -> Any:
+    """Each contender as ``compare`` built it before it ran from scenarios (issue 4):
+    the law constructed directly from the vehicle's gains (docs/controller.md,
+    "Baselines")."""
+    g = vehicle_gains(v)
+    if name == "adaptive":
+        return SpeedGradient(g)
+    if name == "adaptive-fast":
+        return SpeedGradient(
+            g.model_copy(update={"gamma": [(np.asarray(x) * 100.0).tolist() for x in g.gamma]})
+        )
+    if name == "no-adaptation":
+        return SpeedGradient(g.model_copy(update={"adapt": [False] * 17}))
+    if name == "computed-torque":
+        return ComputedTorque(v, g)
+    if name == "computed-torque-30":
+        return ComputedTorque(v, g, model_error=-0.3)
+    assert name == "pid"
+    return PID(matched_pid_gains(g, v.structure(0.0).M))
+
+
+@pytest.mark.parametrize("vehicle", ["rexrov", "bluerov2-heavy"])
+@pytest.mark.parametrize("name", list(CONTENDERS))
+def test_a_contenders_table_builds_the_baseline_on_the_vehicles_own_gains(
+    vehicle: str, name: str
+) -> None:
+    """The scenario each contender is (its controller table on the base) builds the law
+    of docs/controller.md with the vehicle's own gains, on the vehicle's own mission: the
+    same type, gains and initial matrices as the law constructed directly."""
+    base = {"vehicle": vehicle, "actuators": {"mode": "allocated"}}
+    parts = build(scenario_with(base, name, contender_table(name, base)))
+    v = load_vehicle(vehicle)
+    ref = _reference_controller(name, v)
+    got = parts["controller"]
+    assert type(got) is type(ref)
+    assert got.gains.model_dump() == ref.gains.model_dump()
+    if isinstance(ref, SpeedGradient | ComputedTorque):
+        assert np.array_equal(got.u0, ref.u0)
+    assert parts["mission"].name == (v.spec.defaults.mission or "sampling")
+    # the check can fail: the nearest other table builds another law
+    near = {
+        "adaptive": contender_table("adaptive-fast", base),
+        "adaptive-fast": contender_table("adaptive", base),
+        "no-adaptation": contender_table("adaptive", base),
+        "computed-torque": contender_table("computed-torque-30", base),
+        "computed-torque-30": contender_table("computed-torque", base),
+        "pid": {"kind": "pid", "integral_time": 4.0},
+    }[name]
+    wrong = build(scenario_with(base, "near", near))["controller"]
+    assert wrong.gains.model_dump() != ref.gains.model_dump() or not np.array_equal(
+        wrong.u0, ref.u0
+    )

@@ -51,22 +51,65 @@ def comparison_table(rows: Sequence[ComparisonRow], title: str) -> Table:
     return table
 
 
-def run_comparison(
+def comparison_base(
     vehicle_name: str,
     mission_name: str | None,
+    *,
+    actuators: str,
+    dt: float | None,
+    seed: int,
+    engine: Sequence[str] | None = None,
+    duration: float | None = None,
+) -> dict[str, Any]:
+    """The base scenario of ``auvtrack compare`` (scenario data without a controller): the
+    vehicle, its own mission unless one is named, ``actuators.mode``, the integrator and the
+    seed. The integrator: with ``engine`` (the scenario overrides of ``auvtrack run
+    --engine NAME``) that one, its step ``dt`` where given; otherwise RK4 at ``dt`` (default
+    5 ms), or exponential RK4 at ``dt`` with full thrusters (RK4 would need 0.25 ms)."""
+    from auvtrack.experiments.scenario import apply_overrides
+
+    base: dict[str, Any] = {
+        "vehicle": vehicle_name,
+        "seed": seed,
+        "actuators": {"mode": actuators},
+    }
+    if mission_name is not None:
+        base["mission"] = mission_name
+    if duration is not None:
+        base["duration"] = duration
+    if engine is None:
+        kind = "exponential_rk4" if actuators == "full" else "rk4"
+        base["integrator"] = {"kind": kind, "dt": DEFAULT_STEP if dt is None else dt}
+        return base
+    base = apply_overrides(base, list(engine))
+    if dt is not None:
+        if base["integrator"].get("kind") == "reference":
+            raise ConfigError(
+                "the reference engine (solve_ivp) chooses its own steps: leave --dt out",
+                key="--dt",
+                value=dt,
+            )
+        base["integrator"]["dt"] = dt
+    return base
+
+
+#: ``auvtrack compare``'s step without ``--engine`` [s] (RK4's verified closed-loop step).
+DEFAULT_STEP = 0.005
+
+
+def run_comparison(
+    base: dict[str, Any],
     output: Path,
     *,
     contenders: Sequence[str] | None,
-    actuators: str,
-    dt: float,
-    seed: int,
     progress: Callable[[str], None] | None = None,
     scenarios: Sequence[str] = (),
     kept: str = "",
 ) -> tuple[Table, list[Path], dict[str, Any]]:
-    """Run the comparison and write compare.json and compare.png into ``output``;
-    ``scenarios``: scenario files whose controllers join the contenders (each under its
-    scenario's name, built for this vehicle).
+    """Run the comparison on the ``base`` scenario (:func:`comparison_base`) and write
+    compare.json and compare.png into ``output``; ``scenarios``: scenario files whose
+    controller tables join the contenders (each under its scenario's name, run on the
+    base: its vehicle, mission, actuators and integrator, not the file's).
 
     Both files are written whole under temporary names, then renamed: a disk that fills
     up leaves an earlier comparison there as it was (and no partial file).
@@ -77,38 +120,16 @@ def run_comparison(
         On Ctrl-C while the contenders run, saying which was running (``k of n``) and that
         nothing was written, then ``kept`` (what of an earlier comparison stays).
     """
-    from auvtrack.dynamics.vehicle import load_vehicle
-    from auvtrack.experiments.scenario import build_controller, load_scenario, vehicle_mission
+    from auvtrack.dynamics.vehicle import load_vehicle_spec
+    from auvtrack.experiments.scenario import load_scenario, read_scenario_file
+    from auvtrack.guidance.mission import load_mission
     from auvtrack.plots.compare import save_comparison_figure
-    from auvtrack.sim.actuation import ActuatorSetup
-    from auvtrack.sim.integrators import RK4
 
-    vehicle = load_vehicle(vehicle_name)
-    mission = vehicle_mission(vehicle, mission_name)  # the vehicle's own unless named
-    extra: dict[str, tuple[str, Any]] = {}
+    extra: dict[str, tuple[str, dict[str, Any]]] = {}
     for file in scenarios:
-        spec, _ = load_scenario(file)
-        ctrl = build_controller(spec.controller, vehicle)
-        extra[spec.name] = (spec.description or spec.name, ctrl)
-    act = None
-    integ: Any = RK4(dt=dt)
-    if actuators == "allocated":
-        act = ActuatorSetup.build(vehicle)
-    elif actuators == "static":
-        act = ActuatorSetup.build(vehicle, static=True)
-    elif actuators == "full":
-        from auvtrack.actuators.motor import load_thruster_model
-        from auvtrack.sim.integrators import ExponentialRK4
-
-        model = vehicle.spec.defaults.thruster_model
-        if model is None:
-            raise ConfigError(
-                f"vehicle '{vehicle.name}' names no thruster model (defaults.thruster_model)",
-                key="--actuators",
-                value=actuators,
-            )
-        act = ActuatorSetup.build(vehicle, full=load_thruster_model(model))
-        integ = ExponentialRK4(dt=dt)
+        spec, path = load_scenario(file)  # the file as a scenario of its own first
+        table = read_scenario_file(Path(path)).get("controller", {})
+        extra[spec.name] = (spec.description or spec.name, table)
     n_runs = (len(CONTENDERS) if contenders is None else len(contenders)) + len(extra)
     running: list[str] = []
 
@@ -118,16 +139,7 @@ def run_comparison(
             progress(name)
 
     try:
-        rows, results = compare(
-            vehicle,
-            mission,
-            contenders=contenders,
-            progress=started,
-            actuators=act,
-            integrator=integ,
-            seed=seed,
-            extra=extra,
-        )
+        rows, results = compare(base, contenders=contenders, progress=started, extra=extra)
     except KeyboardInterrupt:
         # experiments.compare.compare takes no progress of the engine: the contender is
         # what is known of how far it got
@@ -138,13 +150,18 @@ def run_comparison(
         ) from None
     output.mkdir(parents=True, exist_ok=True)
     first = next(iter(results.values()))
+    record = first.scenario
+    mission = load_mission(record["mission"])
+    vehicle_name = load_vehicle_spec(record["vehicle"])[0].name
     info = {
-        "vehicle": vehicle.name,
+        "vehicle": vehicle_name,
         "mission": mission.name,
-        "actuators": actuators,
-        "seed": seed,
-        "integrator": integ.describe(),
+        "actuators": record["actuators"]["mode"],
+        "seed": record["seed"],
+        "integrator": first.solver.get("description"),
         "verified_accuracy": first.solver.get("verified_accuracy"),
+        "base": base,
+        "controllers": {name: r.scenario["controller"] for name, r in results.items()},
         "rows": rows_as_records(rows),
     }
     table_path, fig_path = output / "compare.json", output / "compare.png"
@@ -158,8 +175,12 @@ def run_comparison(
     finally:
         tmp_table.unlink(missing_ok=True)
         tmp_fig.unlink(missing_ok=True)
+    step = record["integrator"]["dt"]
+    engine = record["integrator"]["kind"]
+    if engine != "reference":
+        engine += f" {step:g} s"
     title = (
-        f"{vehicle.name} on mission {mission.name} ({actuators} actuators, {integ.name} "
-        f"{dt:g} s)"
+        f"{vehicle_name} on mission {mission.name} ({info['actuators']} actuators, "
+        f"{engine})"
     )
     return comparison_table(rows, title), [table_path, fig_path], info

@@ -658,7 +658,26 @@ def compare_cmd(
             "one); repeatable",
         ),
     ] = None,
-    dt: Annotated[float, typer.Option(help=_h("RK4 step [s]"))] = 0.005,
+    dt: Annotated[
+        float | None,
+        typer.Option(
+            help=_h(
+                "RK4 step [s] (default 0.005 s; exponential RK4's with --actuators full); "
+                "with --engine, that engine's step (default its own)"
+            )
+        ),
+    ] = None,
+    engine: Annotated[
+        str | None,
+        typer.Option(
+            help="integrator, as for auvtrack run: "
+            + "; ".join(f"{k}: {v[0]}" for k, v in ENGINES.items())
+        ),
+    ] = None,
+    duration: Annotated[
+        float | None,
+        typer.Option(help=_h("simulated time [s] (default: the mission's)")),
+    ] = None,
     seed: Annotated[int, typer.Option(help="seed of every random input")] = 0,
     output: Annotated[
         Path, typer.Option("-o", "--output", help=f"output directory; {_HOLDS_EARLIER}")
@@ -671,10 +690,12 @@ def compare_cmd(
     ] = False,
 ) -> None:
     """Run the paper's adaptive law and the baselines (same law without adaptation,
-    computed torque with an exact and a 30 % low model, PID at the same bandwidth) on one
-    mission; print RMS and peak errors, settling after each sample pickup, peak thrust and
-    thrust work; write compare.json and compare.png."""
-    from auvtrack.cli.compare import COMPARE_FILES, run_comparison
+    computed torque with an exact and a 30 % low model, PID at the same bandwidth), and the
+    controllers of the scenario files given with --controller, on one mission: each a
+    scenario with that controller table on this vehicle, mission, actuators and engine, run
+    as auvtrack run runs it. Print RMS and peak errors, settling after each sample pickup,
+    peak thrust and thrust work; write compare.json and compare.png."""
+    from auvtrack.cli.compare import COMPARE_FILES, comparison_base, run_comparison
     from auvtrack.cli.run import check_output
 
     if actuators not in ("ideal", "allocated", "static", "full"):
@@ -683,19 +704,26 @@ def compare_cmd(
                 "allowed: ideal, allocated, static, full", key="--actuators", value=actuators
             )
         )
+    if engine is not None and engine not in ENGINES:
+        _fail(ConfigError(f"allowed: {', '.join(ENGINES)}", key="--engine", value=engine))
     names = None if controllers is None else [c.strip() for c in controllers.split(",") if c]
     try:
         earlier = check_output(output, overwrite, files=COMPARE_FILES)
         kept = f" (the earlier comparison in {output} is kept)" if earlier else ""
+        base = comparison_base(
+            vehicle,
+            mission,
+            actuators=actuators,
+            dt=dt,
+            seed=seed,
+            engine=None if engine is None else ENGINES[engine][1],
+            duration=duration,
+        )
         with console.status("running") as status:
             table, paths, _ = run_comparison(
-                vehicle,
-                mission,
+                base,
                 output,
                 contenders=names,
-                actuators=actuators,
-                dt=dt,
-                seed=seed,
                 progress=lambda n: status.update(f"running {n}"),
                 scenarios=controller or [],
                 kept=kept,

@@ -1,19 +1,28 @@
 """Controllers side by side on one plant and mission (issue 4: "baselines to beat").
 
-Every contender runs on the same vehicle, mission (with its events), actuators, integrator
-and seed; each is tuned from the vehicle's own gains (the preset its file names: for the
-RexROV the paper's Section 7 gains; :func:`auvtrack.experiments.scenario.vehicle_gains`) to
-the same closed-loop bandwidth, as documented in docs/controller.md ("Baselines"):
+Every contender is a scenario's ``controller`` table (issue 18: ``compare`` runs from
+scenarios): the comparison's base scenario (vehicle, mission with its events, actuators,
+integrator, duration, seed) with that table is validated and run by
+:func:`auvtrack.experiments.scenario.run_scenario`, the path of ``auvtrack run``, so a row
+is exactly what ``auvtrack run`` gives for that scenario, on any vehicle, thruster model and
+engine. Each built-in contender is tuned from the vehicle's own gains (the preset its file
+names, ``defaults.gains``: for the RexROV the paper's Section 7 gains; else the paper's
+gains scaled to it), which a scenario's controller table takes when it names none, to the
+same closed-loop bandwidth, as documented in docs/controller.md ("Baselines"):
 
 ==================  ======================================================================
-name                controller
+name                controller table
 ==================  ======================================================================
-adaptive            the paper's law (eqs. (9)-(12)) with the vehicle's gains, U(0) = 0
-adaptive-fast       the same law with every Gamma_k 100 x the vehicle's
-no-adaptation       the same law with adaptation off (U = 0 throughout)
-computed-torque     law (11) with U_k frozen at the nominal U_k* (exact constant model)
-computed-torque-30  the same with every nominal matrix 30 % low (a model error)
-pid                 nonlinear PID, K_d = K_v + diag(M) K_p, K_p' = K_v K_p + I, T_i = 5 s
+adaptive            ``kind = "speed_gradient"``: the paper's law (eqs. (9)-(12)), U(0) = 0
+adaptive-fast       ``gamma_scale = 100``: the same law with every Gamma_k 100 x the
+                    vehicle's
+no-adaptation       the same law with the vehicle's gains inline and ``adapt`` all false
+                    (U = 0 throughout)
+computed-torque     ``kind = "computed_torque"``: law (11) with U_k frozen at the nominal
+                    U_k* (exact constant model)
+computed-torque-30  ``model_error = -0.3``: the same with every nominal matrix 30 % low
+pid                 ``kind = "pid"``: nonlinear PID, K_d = K_v + diag(M) K_p,
+                    K_p' = K_v K_p + I, T_i = 5 s
 ==================  ======================================================================
 
 Metrics per run (:class:`ComparisonRow`): RMS and peak of ||eta~[:3]|| and ||eta~[3:]||,
@@ -23,16 +32,12 @@ of the thrust, integral of |tau_t^T nu| dt.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
-from auvtrack.control.computed_torque import ComputedTorque
-from auvtrack.control.pid import PID, matched_pid_gains
-from auvtrack.control.speed_gradient import SpeedGradient
-from auvtrack.dynamics.vehicle import Vehicle
 from auvtrack.errors import ConfigError
 from auvtrack.experiments.metrics import (
     attitude_error_norm,
@@ -40,47 +45,67 @@ from auvtrack.experiments.metrics import (
     rms,
     window_peak,
 )
-from auvtrack.experiments.scenario import vehicle_gains
 from auvtrack.sim.result import SimulationResult
 
 #: Band the position error must return to, and stay in, for a pickup to count as settled [m].
 SETTLING_BAND = 1e-3
 
-ControllerFactory = Callable[[Vehicle], Any]
-
-
-def _adaptive(scale: float) -> ControllerFactory:
-    def make(vehicle: Vehicle) -> SpeedGradient:
-        g = vehicle_gains(vehicle)
-        gamma = [(np.asarray(x, dtype=float) * scale).tolist() for x in g.gamma]
-        return SpeedGradient(g.model_copy(update={"gamma": gamma}))
-
-    return make
-
-
-def _no_adaptation(vehicle: Vehicle) -> SpeedGradient:
-    return SpeedGradient(vehicle_gains(vehicle).model_copy(update={"adapt": [False] * 17}))
-
-
-def _pid(vehicle: Vehicle) -> PID:
-    return PID(matched_pid_gains(vehicle_gains(vehicle), vehicle.structure(0.0).M))
-
-
-#: The contenders of ``auvtrack compare``, in table order.
-CONTENDERS: dict[str, tuple[str, ControllerFactory]] = {
-    "adaptive": ("the paper's law, the vehicle's gains, U(0) = 0", _adaptive(1.0)),
-    "adaptive-fast": ("the paper's law, Gamma x 100", _adaptive(100.0)),
-    "no-adaptation": ("the paper's law, adaptation off", _no_adaptation),
-    "computed-torque": (
-        "computed torque, exact nominal model",
-        lambda v: ComputedTorque(v, vehicle_gains(v)),
+#: The contenders of ``auvtrack compare``, in table order: name -> (description, the
+#: scenario controller table). ``no-adaptation``'s table is made per base scenario
+#: (:func:`contender_table`: the gains the ``adaptive`` contender resolves, inline).
+CONTENDERS: dict[str, tuple[str, dict[str, Any]]] = {
+    "adaptive": (
+        "the paper's law, the vehicle's gains, U(0) = 0",
+        {"kind": "speed_gradient"},
     ),
+    "adaptive-fast": (
+        "the paper's law, Gamma x 100",
+        {"kind": "speed_gradient", "gamma_scale": 100.0},
+    ),
+    "no-adaptation": ("the paper's law, adaptation off", {"kind": "speed_gradient"}),
+    "computed-torque": ("computed torque, exact nominal model", {"kind": "computed_torque"}),
     "computed-torque-30": (
         "computed torque, nominal model 30 % low",
-        lambda v: ComputedTorque(v, vehicle_gains(v), model_error=-0.3),
+        {"kind": "computed_torque", "model_error": -0.3},
     ),
-    "pid": ("nonlinear PID at the same bandwidth, T_i = 5 s", _pid),
+    "pid": ("nonlinear PID at the same bandwidth, T_i = 5 s", {"kind": "pid"}),
 }
+
+
+def scenario_with(base: Mapping[str, Any], name: str, table: Mapping[str, Any]) -> Any:
+    """The validated scenario that ``base`` (scenario data without a controller table, as
+    a scenario file holds it) with the controller ``table`` describes, named ``name``."""
+    from auvtrack.experiments.scenario import ScenarioSpec
+    from auvtrack.io.config import validate
+
+    if "controller" in base:
+        raise ConfigError(
+            "the base scenario of a comparison gives no controller: each contender gives "
+            "its own",
+            key="controller",
+            value=base["controller"],
+        )
+    return validate(ScenarioSpec, {**base, "name": name, "controller": dict(table)})
+
+
+def contender_table(name: str, base: Mapping[str, Any]) -> dict[str, Any]:
+    """The controller table of the built-in contender ``name`` on the ``base`` scenario.
+
+    ``no-adaptation`` is the speed-gradient law with the gains that ``adaptive`` resolves
+    on this base (the vehicle's preset, with the scenario's variations applied for a
+    ``similar`` scaling) written inline, with ``adapt`` false for all 17 groups."""
+    if name not in CONTENDERS:
+        raise ConfigError(
+            f"unknown controller; allowed: {', '.join(CONTENDERS)}", key="controllers", value=name
+        )
+    table = dict(CONTENDERS[name][1])
+    if name == "no-adaptation":
+        from auvtrack.experiments.scenario import build
+
+        law = build(scenario_with(base, "adaptive", table))["controller"]
+        gains = law.gains.model_dump(mode="json")
+        table["gains"] = {**gains, "adapt": [False] * len(gains["adapt"])}
+    return table
 
 
 @dataclass(frozen=True)
@@ -123,12 +148,15 @@ def pickup_times(mission: Any) -> list[float]:
 def row(
     name: str, description: str, result: SimulationResult, pickups: Sequence[float]
 ) -> ComparisonRow:
-    """The metrics of one run."""
+    """The metrics of one run; ``pickups``: the instants of the mission's sample pickups
+    [s], of which those the run reached (a short ``duration``, a run stopped early) count.
+    """
     t = result.time
+    pickups = [p for p in pickups if t[0] <= p <= t[-1]]
     e = result["eta_err"]
     pos = position_error_norm(e)
     att = np.degrees(attitude_error_norm(e))
-    ends = [*pickups[1:], float(t[-1])]
+    ends = [*pickups[1:], float(t[-1])][: len(pickups)]  # each pickup's window ends at the next
     peaks = tuple(float(window_peak(t, pos, a, b)) for a, b in zip(pickups, ends, strict=True))
     settle = tuple(
         settling_time(t, pos, a, b, SETTLING_BAND) for a, b in zip(pickups, ends, strict=True)
@@ -155,21 +183,34 @@ def row(
 
 
 def compare(
-    vehicle: Vehicle,
-    mission: Any,
+    base: Mapping[str, Any],
     *,
     contenders: Sequence[str] | None = None,
     progress: Callable[[str], None] | None = None,
-    extra: dict[str, tuple[str, Any]] | None = None,
-    **simulate_kw: Any,
+    extra: Mapping[str, tuple[str, Mapping[str, Any]]] | None = None,
+    run_progress: Callable[[float, float], None] | None = None,
 ) -> tuple[list[ComparisonRow], dict[str, SimulationResult]]:
-    """Run each contender on (vehicle, mission) with the same ``simulate`` keywords;
-    ``extra``: more contenders, name -> (description, controller), after them (e.g. a
-    scenario's plain-Python controller).
+    """Run each contender on the ``base`` scenario (scenario data without a controller
+    table: ``vehicle``, ``mission``, ``actuators``, ``integrator``, ``duration``,
+    ``seed``, ...; what it leaves out is the vehicle's or the scenario default, as in a
+    scenario file) through :func:`auvtrack.experiments.scenario.run_scenario`.
 
-    Returns the rows (in order) and the results by name.
+    ``contenders``: names of :data:`CONTENDERS` (default all); ``extra``: more contenders,
+    name -> (description, controller table), after them (e.g. the controller of a scenario
+    file, a plain-Python one). ``progress(name)`` is called as each contender starts,
+    ``run_progress(t, t_end)`` as its run advances.
+
+    Returns the rows (in order) and the results by name; each result's ``scenario`` is the
+    resolved scenario that made it.
+
+    Raises
+    ------
+    ConfigError
+        An unknown contender, a name given twice, or a scenario that does not validate
+        (naming the key, as ``auvtrack run`` would).
     """
-    from auvtrack.sim.engine import simulate
+    from auvtrack.experiments.scenario import run_scenario
+    from auvtrack.guidance.mission import load_mission
 
     names = list(CONTENDERS) if contenders is None else list(contenders)
     unknown = [n for n in names if n not in CONTENDERS]
@@ -186,16 +227,16 @@ def compare(
             key="name",
             value=clash,
         )
-    pickups = pickup_times(mission)
+    runs = [(n, CONTENDERS[n][0], contender_table(n, base)) for n in names]
+    runs += [(n, d, dict(t)) for n, (d, t) in (extra or {}).items()]
+    specs = [(n, d, scenario_with(base, n, t)) for n, d, t in runs]  # all checked first
     rows, results = [], {}
-    runs = [(n, CONTENDERS[n][0], CONTENDERS[n][1](vehicle)) for n in names]
-    runs += [(n, d, c) for n, (d, c) in (extra or {}).items()]
-    for name, desc, controller in runs:
+    for name, desc, spec in specs:
         if progress is not None:
             progress(name)
-        r = simulate(vehicle, mission, controller, **simulate_kw)
+        r = run_scenario(spec, progress=run_progress)
         results[name] = r
-        rows.append(row(name, desc, r, pickups))
+        rows.append(row(name, desc, r, pickup_times(load_mission(spec.mission))))
     return rows, results
 
 
