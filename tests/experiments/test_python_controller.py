@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import re
 import shutil
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,9 @@ from auvtrack.cli.main import app
 from auvtrack.control.base import PythonController, load_controller_class
 from auvtrack.errors import ConfigError
 from auvtrack.experiments.campaign import read_results, run_campaign
+from auvtrack.experiments.compare import pickup_times, row
 from auvtrack.experiments.scenario import build, load_scenario, run_scenario
+from auvtrack.guidance import load_mission
 from auvtrack.sim.integrators import RK4
 from auvtrack.sim.result import load_result
 from tests.experiments._campaign import stable
@@ -100,27 +103,167 @@ def test_a_scenario_reads_its_controller_file_relative_to_itself(tmp_path: Path)
     assert exc.value.key == "controller.rate_hz"
 
 
-def test_compare_runs_a_python_controller_next_to_the_papers_law(tmp_path: Path) -> None:
-    """`auvtrack compare --controller FILE`: the example joins the contenders, on the same
-    plant, and its row is what a direct run of it gives."""
+def _row_metrics(row: dict) -> dict:
+    return {k: v for k, v in row.items() if k not in ("name", "description")}
+
+
+def test_compare_rows_are_auvtrack_runs_of_their_scenarios_on_full_thrusters(
+    tmp_path: Path,
+) -> None:
+    """`auvtrack compare --controller FILE --actuators full`: each row is what `auvtrack
+    run` gives for the scenario with that contender's controller table on the comparison's
+    vehicle, actuators and engine (exponential RK4 at 10 ms, full thruster chains), to the
+    bit: the paper's law (a compiled law) from a scenario written here, and the example's
+    plain-Python controller from its own file with the comparison's actuators."""
     out = tmp_path / "cmp"
     res = CliRunner().invoke(
         app,
         ["compare", "--controller", str(EXAMPLE), "--controllers", "adaptive",
-         "--actuators", "allocated", "--dt", "0.01", "-o", str(out)],
+         "--actuators", "full", "--dt", "0.01", "--duration", "3", "-o", str(out)],
         env=ENV,
     )
     assert res.exit_code == 0, res.output
     info = json.loads((out / "compare.json").read_text())
     rows = {r["name"]: r for r in info["rows"]}
-    assert set(rows) == {"adaptive", "sliding-mode"}
-    assert rows["sliding-mode"]["status"] == "completed"
-    spec, _ = load_scenario(
-        EXAMPLE, ['actuators={ mode = "allocated" }', 'integrator={ kind = "rk4", dt = 0.01 }']
+    assert list(rows) == ["adaptive", "sliding-mode"]
+    assert all(r["status"] == "completed" for r in rows.values())
+    assert info["actuators"] == "full" and "exponential" in info["integrator"]
+    assert info["controllers"]["sliding-mode"]["kind"] == "python"
+    scen = tmp_path / "paper.toml"
+    scen.write_text(
+        'name = "paper"\nvehicle = "rexrov"\nduration = 3.0\n[controller]\n'
+        'kind = "speed_gradient"\n[actuators]\nmode = "full"\n[integrator]\n'
+        'kind = "exponential_rk4"\ndt = 0.01\n'
     )
-    direct = run_scenario(spec)
-    peak = float(np.linalg.norm(direct["eta_err"][:, :3], axis=1).max())
-    assert rows["sliding-mode"]["peak_position_m"] == pytest.approx(peak, rel=1e-12)
+    runs = {
+        "adaptive": [str(scen)],
+        # the example's own file; its actuators table replaced by the comparison's
+        "sliding-mode": [str(EXAMPLE), "--set", 'actuators={ mode = "full" }', "--set",
+                         "duration=3"],
+    }
+    for name, args in runs.items():
+        d = tmp_path / name
+        ran = CliRunner().invoke(app, ["run", *args, "--no-report", "-o", str(d)], env=ENV)
+        assert ran.exit_code == 0, ran.output
+        r = load_result(d / "result.nc")
+        mine = asdict(row(name, "", r, pickup_times(load_mission(r.scenario["mission"]))))
+        # json keeps every float64 exactly (repr round-trips); tuples come back as lists
+        mine = json.loads(json.dumps(mine))
+        assert _row_metrics(mine) == _row_metrics(rows[name]), name
+    # and the check can fail: the same scenario at compare's step without --dt (5 ms)
+    # is another run
+    d = tmp_path / "other-step"
+    ran = CliRunner().invoke(
+        app, ["run", *runs["sliding-mode"], "--set", "integrator.dt=0.005", "--no-report", "-o",
+              str(d)],
+        env=ENV,
+    )
+    assert ran.exit_code == 0, ran.output
+    r = load_result(d / "result.nc")
+    other = json.loads(json.dumps(asdict(row("x", "", r, []))))
+    assert _row_metrics(other) != _row_metrics(rows["sliding-mode"])
+
+
+def test_compare_takes_run_s_engines(tmp_path: Path) -> None:
+    """`--engine` names the integrator as for `auvtrack run` (multirate RK4 at 5 ms, the
+    chains at 0.25 ms); `--dt` with the reference engine and an unknown engine are bad
+    input, naming the option."""
+    out = tmp_path / "mr"
+    res = CliRunner().invoke(
+        app,
+        ["compare", "--controllers", "adaptive", "--actuators", "full", "--engine",
+         "multirate", "--duration", "0.2", "-o", str(out)],
+        env=ENV,
+    )
+    assert res.exit_code == 0, res.output
+    info = json.loads((out / "compare.json").read_text())
+    assert info["base"]["integrator"] == {"kind": "multirate_rk4", "dt": 0.005, "substeps": 20}
+    assert "multirate" in info["integrator"]
+    bad = CliRunner().invoke(
+        app, ["compare", "--engine", "reference", "--dt", "0.01", "-o", str(tmp_path / "b")],
+        env=ENV,
+    )
+    assert bad.exit_code == 2 and "--dt" in bad.output, bad.output
+    warp = CliRunner().invoke(
+        app, ["compare", "--engine", "warp", "-o", str(tmp_path / "w")], env=ENV
+    )
+    assert warp.exit_code == 2 and "--engine" in warp.output and "multirate" in warp.output
+    assert not (tmp_path / "b").exists() and not (tmp_path / "w").exists()
+
+
+FAILING = """\
+import numpy as np
+
+
+def gain_for(t, fail_at):
+    if t >= fail_at:
+        raise ZeroDivisionError("my gain table has no entry")
+    return 1000.0
+
+
+class Failing:
+    def __init__(self, fail_at):
+        self.fail_at = fail_at
+
+    def reset(self, setup):
+        pass
+
+    def update(self, t, m):
+        return -gain_for(t, self.fail_at) * (m.eta_n - m.eta_r_n)
+"""
+
+
+@pytest.mark.parametrize("fail_at", [0.3, 1e9])
+def test_a_python_controller_that_raises_fails_the_run_with_its_own_traceback(
+    tmp_path: Path, fail_at: float
+) -> None:
+    """`auvtrack run` of a scenario whose controller raises at t = 0.3 s exits with
+    ExitCode.RUN_FAILED, leaves only a result named for its status (nothing that looks
+    finished) and a manifest saying so, and prints the frames of the user's file (file and
+    line of the raise and of the call to it), none of auvtrack's. The same controller
+    that does not raise (fail_at far away) completes: the failure is the controller's."""
+    from auvtrack.errors import ExitCode
+
+    (tmp_path / "failing.py").write_text(FAILING)
+    scen = tmp_path / "failing.toml"
+    scen.write_text(
+        'name = "failing"\n[controller]\nkind = "python"\nobject = "failing.py:Failing"\n'
+        f"rate_hz = 10.0\n[controller.parameters]\nfail_at = {fail_at!r}\n"
+    )
+    out = tmp_path / "run"
+    short = [a for o in SHORT[1:] for a in ("--set", o)]  # static thrusters, RK4 10 ms
+    res = CliRunner().invoke(
+        app,
+        ["run", str(scen), "--no-report", "--set", "duration=1", *short, "-o", str(out)],
+        env=ENV,
+    )
+    if fail_at > 1.0:
+        assert res.exit_code == ExitCode.OK, res.output
+        assert (out / "result.nc").exists()
+        return
+    assert res.exit_code == ExitCode.RUN_FAILED, res.output
+    assert sorted(p.name for p in out.iterdir()) == [
+        "manifest.json", "result-controller_failed.nc"
+    ]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "controller_failed"
+    r = load_result(out / "result-controller_failed.nc")
+    assert r.status == "controller_failed" and r.time[-1] == pytest.approx(0.3)
+    assert re.search(
+        r"controller \S*Failing raised at t = 0\.3 s: ZeroDivisionError: my gain table has "
+        "no entry", res.output
+    ), res.output
+    # the user's frames: their file, the line of the raise and of the call in update
+    lines = FAILING.splitlines()
+    raise_line = 1 + next(i for i, x in enumerate(lines) if "raise ZeroDivisionError" in x)
+    call_line = 1 + next(i for i, x in enumerate(lines) if "gain_for(t, self" in x)
+    user = str(tmp_path / "failing.py")
+    flat = " ".join(res.output.split())  # the console may wrap a long line
+    for line in (call_line, raise_line):
+        assert f'File "{user}", line {line}' in flat, res.output
+    assert "Traceback" not in res.output
+    src = str(Path(auvtrack.__file__).parent)
+    assert src not in flat and "sampled.py" not in flat and "engine.py" not in flat
 
 
 CAMPAIGN = """
