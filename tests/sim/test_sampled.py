@@ -458,3 +458,46 @@ def test_the_sampled_law_with_full_thrusters_does_not_depend_on_the_log_interval
     assert np.array_equal(fine.time[idx], coarse.time)
     for name in ("eta_n", "nu_b", "n_thr", "tau_cmd_b", "V"):
         assert np.array_equal(fine[name][idx], coarse[name]), name
+
+
+def test_the_sampled_law_on_the_multirate_engine_agrees_with_rk4_at_a_fine_step() -> None:
+    """The paper's law at 100 Hz with one sample of delay, full thruster chains, 1 s from an
+    offset start: multirate RK4 (5 ms, chains at 0.25 ms) lands on the same sample and
+    effect instants as classical RK4 at a fine step (0.125 ms) and agrees with it within
+    the two engines' own errors, each estimated by halving its step.
+
+    The tolerance, derived: an engine of order p at step h errs by
+    e(h) = |x_h - x_{h/2}| / (1 - 2^-p) to leading order. Multirate RK4 is of order about
+    3 in dt (tests/sim/test_engine_verification.py: measured 2.9-3.8, asserted > 2.5), so
+    its factor is at most 1 / (1 - 2^-2.5) = 1.22; for the RK4 reference only order >= 1
+    is assumed (factor 2). So, for the pose and the velocity at every log instant,
+    |x_mr(5 ms) - x_rk4(0.125 ms)| <= 1.22 |x_mr(5 ms) - x_mr(2.5 ms)|
+    + 2 |x_rk4(0.125 ms) - x_rk4(0.0625 ms)|. Measured (AMD EPYC, 2026-12-20): pose
+    8.6e-6 against 1.1e-5, velocity 6.5e-4 against 8.3e-4; the error peaks at 0.16 s, in
+    pitch, in the transient where the armature voltages saturate. The check can fail: the
+    multirate run against the reference without the delay misses by 5.3e-5 (pose).
+    (The exponential engine is not the reference here: its recomputed steps at the
+    voltage limit make its error at 2.5 and 1.25 ms not shrink with the step.)"""
+    from auvtrack.control.speed_gradient import SpeedGradient
+    from auvtrack.sim.integrators import MultirateRK4
+
+    veh, mis = auvtrack.load_vehicle("rexrov"), auvtrack.load_mission("sampling")
+    act = ActuatorSetup.build(veh, full=load_thruster_model("rexrov-2kn"))
+
+    def run(integrator: Any, delay: float = 0.01) -> Any:
+        r = simulate(veh, mis, Sampled(SpeedGradient(), rate_hz=100.0, delay=delay),
+                     duration=1.0, actuators=act, integrator=integrator, log_interval=0.01,
+                     initial_state=_offset(mis))
+        assert r.ok and r.solver["controller_samples"] == 100, r.message
+        return r
+
+    mr5, mr25 = (run(MultirateRK4(dt=dt, substeps=20)) for dt in (0.005, 0.0025))
+    rk, rk_half = (run(RK4(dt=dt)) for dt in (1.25e-4, 6.25e-5))
+    undelayed = run(RK4(dt=1.25e-4), delay=0.0)
+    assert np.array_equal(mr5.time, rk.time)
+    for name in ("eta_n", "nu_b"):
+        gap = np.abs(mr5[name] - rk[name]).max()
+        tol = 1.22 * np.abs(mr5[name] - mr25[name]).max() + 2.0 * np.abs(
+            rk[name] - rk_half[name]).max()
+        assert 0.0 < gap <= tol, (name, gap, tol)
+        assert np.abs(mr5[name] - undelayed[name]).max() > tol, name
