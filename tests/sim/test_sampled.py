@@ -341,9 +341,11 @@ def _offset(mis: Any) -> InitialState:
 
 
 def test_the_sampled_paper_law_converges_to_the_continuous_law_at_order_one() -> None:
-    """The speed-gradient law sampled at 100, 200 and 400 Hz (its U_k advanced by the held
-    U_k' over each period) against the continuous law on the same RK4 grid: the deviation
-    of the pose halves as the rate doubles (the hold is first order)."""
+    """The speed-gradient law sampled at 125, 250, 500 and 1000 Hz (its U_k advanced by
+    the held U_k' over each period) against the continuous law on the same RK4 grid
+    (0.5 ms: every period a whole number of steps, two at 1 kHz): the deviation of the pose
+    halves as the rate doubles (the hold is first order; measured orders 1.005, 1.002,
+    1.001, deviation 1.4e-5 m at 125 Hz down to 1.8e-6 m at 1 kHz)."""
     from auvtrack.control.speed_gradient import SpeedGradient
 
     veh, mis = auvtrack.load_vehicle("rexrov"), auvtrack.load_mission("sampling")
@@ -351,12 +353,12 @@ def test_the_sampled_paper_law_converges_to_the_continuous_law_at_order_one() ->
                           "initial_state": _offset(mis)}
     cont = simulate(veh, mis, SpeedGradient(), **kw)
     errs = []
-    for rate in (100.0, 200.0, 400.0):
+    for rate in (125.0, 250.0, 500.0, 1000.0):
         r = simulate(veh, mis, Sampled(SpeedGradient(), rate_hz=rate), **kw)
         assert r.ok and r.solver["controller_samples"] == round(4.0 * rate)
         errs.append(np.abs(r["eta_n"] - cont["eta_n"]).max())
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
-    assert np.all(np.abs(orders - 1.0) < 0.15), (errs, orders)
+    assert np.all(np.abs(orders - 1.0) < 0.05), (errs, orders)
     assert errs[0] > 1e-6  # and sampling is seen at all
 
 
