@@ -9,6 +9,7 @@ import re
 import shutil
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -307,9 +308,26 @@ def test_a_campaign_of_a_python_controller_is_the_same_serially_and_on_two_worke
     pd.testing.assert_frame_equal(stable(a), stable(b))
 
 
+def _tutorial_script() -> Any:
+    """docs/scripts/tutorial_compare.py, the script that made the page's table."""
+    import importlib.util
+
+    path = ROOT / "docs" / "scripts" / "tutorial_compare.py"
+    spec = importlib.util.spec_from_file_location("tutorial_compare", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_the_tutorial_runs_as_written(tmp_path: Path) -> None:
     """docs/python-controllers.md's two files, taken from the page as they are, run
-    through `auvtrack run` (cut to 3 s) and keep the vehicle near its path."""
+    through `auvtrack run` (cut to 3 s) and keep the vehicle near its path; the page's
+    `auvtrack compare` command, as written (cut to 3 s and to the paper's law, by the
+    script that printed the page's table), puts the controller next to the paper's law,
+    and the page's table was printed by that command: its title (vehicle, mission,
+    actuators, engine) is the one the command prints, its rows are every built-in
+    contender and the tutorial's controller."""
     text = (ROOT / "docs" / "python-controllers.md").read_text()
     blocks = re.findall(r"```(?:python|toml)\n(# my-study/(\S+)\n.*?)```", text, re.S)
     assert sorted(name for _, name in blocks) == ["my-pd.toml", "my_pd.py"]
@@ -328,6 +346,24 @@ def test_the_tutorial_runs_as_written(tmp_path: Path) -> None:
     assert manifest["solver"]["controller_samples"] == 150
     r = load_result(out / "result.nc")
     assert np.linalg.norm(r["eta_err"][:, :3], axis=1).max() < 0.05
+    script = _tutorial_script()
+    args, printed = script.run_tutorial(["--duration", "3", "--controllers", "adaptive"])
+    assert args[:3] == ["compare", "--controller", "my-study/my-pd.toml"]
+    lines = printed.splitlines()
+    def first_cells(table: str) -> list[str]:  # the controller column, folded lines left out
+        cells = [x.split("│")[1].strip() for x in table.splitlines() if x.count("│") > 2]
+        return [c for c in cells if c]
+
+    names = first_cells(printed)
+    assert names == ["adaptive", "my-pd"] and printed.count("completed") == 2, printed
+    page = text.split(script.START, 1)[1].split(script.END, 1)[0]
+    shown = page.split("```text\n", 1)[1].split("```", 1)[0]
+    assert shown.splitlines()[0].strip() == lines[0].strip()  # the title
+    shown_names = first_cells(shown)
+    from auvtrack.experiments.compare import CONTENDERS
+
+    assert shown_names == [*CONTENDERS, "my-pd"], shown
+    assert shown.count("completed") == len(CONTENDERS) + 1
 
 
 def test_a_scenario_runs_the_papers_law_sampled_with_rate_and_delay() -> None:
