@@ -141,8 +141,8 @@ def run_comparison(
     try:
         rows, results = compare(base, contenders=contenders, progress=started, extra=extra)
     except KeyboardInterrupt:
-        # experiments.compare.compare takes no progress of the engine: the contender is
-        # what is known of how far it got
+        # experiments.compare.compare reports which contender starts, not the engine's
+        # progress: the contender is what is known of how far it got
         now = f"while running {running[-1]} ({len(running)} of {n_runs} contenders)"
         raise KeyboardInterrupt(
             f"interrupted {now if running else 'before the first contender'}; nothing "

@@ -188,7 +188,6 @@ def compare(
     contenders: Sequence[str] | None = None,
     progress: Callable[[str], None] | None = None,
     extra: Mapping[str, tuple[str, Mapping[str, Any]]] | None = None,
-    run_progress: Callable[[float, float], None] | None = None,
 ) -> tuple[list[ComparisonRow], dict[str, SimulationResult]]:
     """Run each contender on the ``base`` scenario (scenario data without a controller
     table: ``vehicle``, ``mission``, ``actuators``, ``integrator``, ``duration``,
@@ -197,8 +196,7 @@ def compare(
 
     ``contenders``: names of :data:`CONTENDERS` (default all); ``extra``: more contenders,
     name -> (description, controller table), after them (e.g. the controller of a scenario
-    file, a plain-Python one). ``progress(name)`` is called as each contender starts,
-    ``run_progress(t, t_end)`` as its run advances.
+    file, a plain-Python one). ``progress(name)`` is called as each contender starts.
 
     Returns the rows (in order) and the results by name; each result's ``scenario`` is the
     resolved scenario that made it.
@@ -234,7 +232,7 @@ def compare(
     for name, desc, spec in specs:
         if progress is not None:
             progress(name)
-        r = run_scenario(spec, progress=run_progress)
+        r = run_scenario(spec)
         results[name] = r
         rows.append(row(name, desc, r, pickup_times(load_mission(spec.mission))))
     return rows, results
