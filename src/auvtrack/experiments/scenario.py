@@ -779,6 +779,12 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
                 key="actuators.full.thruster_model",
             )
         model = load_thruster_model(a.full.thruster_model)
+        check_thrust_limits(
+            a,
+            vehicle,
+            np.full(vehicle.n_thrusters, float(model.max_thrust)),
+            f"thruster model '{model.name}' (its max_thrust)",
+        )
         actuators = ActuatorSetup.build(
             vehicle,
             a.allocation,
@@ -793,6 +799,12 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
             from auvtrack.actuators.thruster import StaticThrusterSpec
 
             static = StaticThrusterSpec.from_vehicle(vehicle, k1=a.static.k1, k2=a.static.k2)
+            check_thrust_limits(
+                a,
+                vehicle,
+                static.bollard_max_thrust(vehicle.n_thrusters),
+                "static characteristic (K1 n_max^2, n_max from the vehicle's thrusters.max_thrust)",
+            )
         actuators = ActuatorSetup.build(
             vehicle,
             a.allocation,
@@ -846,6 +858,73 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
             "faults": tuple(f for f in spec.faults if f.time <= run_end),
         },
     }
+
+
+def check_thrust_limits(
+    a: ActuatorsSpec, vehicle: Any, chain_limit: np.ndarray, chain: str
+) -> None:
+    """Refuse an allocation that can command thrusts above what the thruster chain itself
+    can give (hardening issue, item 9): with ``static`` or ``full`` thrusters the chain
+    clips each thruster at its own limit, one by one, so a command above it is not the
+    wrench the controller asked for, and nothing says so.
+
+    Two ways the command can exceed the chain's limit: ``actuators.allocation.saturation =
+    "none"`` (no limit applied to the command; method ``constrained`` keeps within its
+    limits itself), or allocation limits (``actuators.allocation.max_thrust``, else the
+    vehicle's ``thrusters.max_thrust``) above the chain's. An unsaturated allocation is a
+    legitimate study with ``actuators.mode = "allocated"`` (no chain); it is refused here
+    only where a chain would clip it.
+
+    Parameters
+    ----------
+    a : ActuatorsSpec
+    vehicle : Vehicle
+    chain_limit : (n,) float
+        The largest thrust of each thruster's chain [N].
+    chain : str
+        What the limit is, for the message.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``actuators.allocation.saturation`` or ``actuators.allocation.max_thrust``
+        (or the vehicle file's ``thrusters.max_thrust``), the value and the chain's limit.
+    """
+    from auvtrack.actuators.allocation import limits_of
+
+    alloc = a.allocation
+    top = float(np.max(chain_limit))
+    if alloc.method != "constrained" and alloc.saturation == "none" and math.isfinite(top):
+        raise ConfigError(
+            f"with actuators.mode = '{a.mode}' the command must stay within the thruster "
+            f"chain's limit ({top:g} N, the {chain}): saturation 'none' lets the allocation "
+            "command any thrust, which the chain then clips thruster by thruster, silently "
+            "changing the wrench; use 'scale' or 'clip', or actuators.mode = 'allocated' "
+            "for a study without thrust limits",
+            key="actuators.allocation.saturation",
+            value=alloc.saturation,
+        )
+    if vehicle.spec.thrusters is None:
+        return  # the allocation refuses a vehicle without thrusters itself
+    limits = limits_of(alloc, vehicle.spec)
+    if limits is None:
+        return
+    f_max = np.asarray(limits, dtype=float)
+    if f_max.ndim and f_max.shape != chain_limit.shape:
+        return  # one entry per thruster: the allocation refuses another count itself
+    f_max = np.broadcast_to(f_max, chain_limit.shape)
+    over = np.flatnonzero(f_max > chain_limit * (1.0 + 1e-9))
+    if over.size:
+        k = int(over[0])
+        own = alloc.max_thrust is not None
+        raise ConfigError(
+            f"the allocation's thrust limit {f_max[k]:g} N (thruster {k}) is above the "
+            f"thruster chain's limit {chain_limit[k]:g} N (the {chain}): the command would "
+            "exceed what the chain can give; give limits at most the chain's"
+            + ("" if own else f" (the limit is vehicle '{vehicle.name}'s thrusters.max_thrust)"),
+            key="actuators.allocation.max_thrust" if own else "thrusters.max_thrust",
+            value=alloc.max_thrust if own else limits,
+        )
 
 
 def _vehicle_limit(vehicle: Any) -> str:
