@@ -870,8 +870,10 @@ def check_thrust_limits(
 
     Two ways the command can exceed the chain's limit: ``actuators.allocation.saturation =
     "none"`` (no limit applied to the command; method ``constrained`` keeps within its
-    limits itself), or allocation limits (``actuators.allocation.max_thrust``, else the
-    vehicle's ``thrusters.max_thrust``) above the chain's. An unsaturated allocation is a
+    limits itself), or allocation limits (``actuators.allocation.max_thrust``) above the
+    chain's (the vehicle's ``thrusters.max_thrust`` is the static chain's by construction,
+    and a thruster model with another limit is refused by
+    :meth:`auvtrack.sim.actuation.ActuatorSetup.build`). An unsaturated allocation is a
     legitimate study with ``actuators.mode = "allocated"`` (no chain); it is refused here
     only where a chain would clip it.
 
@@ -887,11 +889,9 @@ def check_thrust_limits(
     Raises
     ------
     ConfigError
-        Naming ``actuators.allocation.saturation`` or ``actuators.allocation.max_thrust``
-        (or the vehicle file's ``thrusters.max_thrust``), the value and the chain's limit.
+        Naming ``actuators.allocation.saturation`` or ``actuators.allocation.max_thrust``,
+        the value and the chain's limit.
     """
-    from auvtrack.actuators.allocation import limits_of
-
     alloc = a.allocation
     top = float(np.max(chain_limit))
     if alloc.method != "constrained" and alloc.saturation == "none" and math.isfinite(top):
@@ -904,26 +904,23 @@ def check_thrust_limits(
             key="actuators.allocation.saturation",
             value=alloc.saturation,
         )
-    if vehicle.spec.thrusters is None:
-        return  # the allocation refuses a vehicle without thrusters itself
-    limits = limits_of(alloc, vehicle.spec)
-    if limits is None:
+    if alloc.max_thrust is None:
+        # the vehicle's thrusters.max_thrust: the static characteristic's n_max is made from
+        # it, and a thruster model with another limit is refused by ActuatorSetup.build
         return
-    f_max = np.asarray(limits, dtype=float)
+    f_max = np.asarray(alloc.max_thrust, dtype=float)
     if f_max.ndim and f_max.shape != chain_limit.shape:
         return  # one entry per thruster: the allocation refuses another count itself
     f_max = np.broadcast_to(f_max, chain_limit.shape)
     over = np.flatnonzero(f_max > chain_limit * (1.0 + 1e-9))
     if over.size:
         k = int(over[0])
-        own = alloc.max_thrust is not None
         raise ConfigError(
             f"the allocation's thrust limit {f_max[k]:g} N (thruster {k}) is above the "
             f"thruster chain's limit {chain_limit[k]:g} N (the {chain}): the command would "
-            "exceed what the chain can give; give limits at most the chain's"
-            + ("" if own else f" (the limit is vehicle '{vehicle.name}'s thrusters.max_thrust)"),
-            key="actuators.allocation.max_thrust" if own else "thrusters.max_thrust",
-            value=alloc.max_thrust if own else limits,
+            "exceed what the chain can give; give limits at most the chain's",
+            key="actuators.allocation.max_thrust",
+            value=alloc.max_thrust,
         )
 
 
