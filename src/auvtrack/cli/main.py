@@ -718,8 +718,13 @@ def plot(
 ) -> None:
     """Regenerate the figures of a saved run into DIR/figures/, without simulating."""
     from auvtrack.cli.reporting import plot_run, require_result
+    from auvtrack.plots.run import FORMATS
 
     skipped: list[str] = []
+    # before the run is read and its figures drawn (seconds), and named as the option
+    for fmt in formats or []:
+        if fmt.lower().lstrip(".") not in FORMATS:
+            _fail(ConfigError(f"allowed: {', '.join(FORMATS)}", key="--format", value=fmt))
     try:
         require_result(run_dir, "plot")
         paths = plot_run(run_dir, formats or ["png", "svg"], skipped=skipped)
