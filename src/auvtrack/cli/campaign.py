@@ -448,12 +448,28 @@ def campaign_command(
             # each finished batch is written as it comes (its part file): what is there is
             # kept, and the same command resumes from it
             raise KeyboardInterrupt(
-                f"interrupted: {recorded[0]} of {spec.n_runs} runs recorded in {out}; "
+                f"interrupted: {_recorded(out, recorded[0])} of {spec.n_runs} runs recorded "
+                f"in {out}; "
                 f"resumable: run the same command again (auvtrack campaign {file} -o {out}) "
                 "to run the others"
             ) from None
     print_outcome(outcome, console)
     return ExitCode.OK if outcome.complete else ExitCode.RUN_FAILED
+
+
+def _recorded(out: Path, reported: int) -> int:
+    """The runs the results directory holds, which a rerun skips: a batch written just
+    before Ctrl-C may not have reached the progress report yet (a SIGINT to two workers
+    read "0 of 8 runs recorded" with one part file written; test_campaign_sigint)."""
+    from auvtrack.errors import ConfigError
+    from auvtrack.experiments import campaign as lib
+
+    parts = out / lib.PARTS
+    try:
+        found = len(lib._finished(parts)) if parts.is_dir() else 0
+    except (ConfigError, OSError):  # what the directory holds cannot be read: as reported
+        return reported
+    return max(found, reported)
 
 
 def print_outcome(outcome: CampaignOutcome, console: Console) -> None:
