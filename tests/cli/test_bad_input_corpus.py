@@ -100,3 +100,16 @@ def test_a_hang_is_seen(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None
     t0 = time.monotonic()
     assert observe(case, tmp_path, limit_s=0.5).klass == "hang"
     assert time.monotonic() - t0 < 5.0
+
+
+def test_the_tally_in_the_docs_counts_the_corpus_as_it_is() -> None:
+    """docs/bad-inputs.md's tally (scripts/bad_input_tally.py --write) is of this corpus:
+    its case count and its counts by class and by the issue's classes (its times and
+    commit are the run's own)."""
+    doc = (Path(__file__).parents[2] / "docs" / "bad-inputs.md").read_text()
+    tally = doc.split("<!-- tally: begin -->", 1)[1].split("<!-- tally: end -->", 1)[0]
+    assert tally.lstrip().startswith(f"{len(CASES)} bad inputs, at commit ")
+    for klass, n in Counter(c.expect for c in CASES).items():
+        assert f"\n| {klass} | {n} | {n} | - |" in tally, klass
+    for klass, n in Counter(c.was for c in CASES if c.was).items():
+        assert f"\n| {klass} | {n} | bad input {n} |" in tally, klass
