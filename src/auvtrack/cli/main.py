@@ -234,6 +234,13 @@ def _vector(text: str, n: int, what: str) -> tuple[float, ...]:
     return vals
 
 
+def _positive(value: float, option: str, what: str) -> None:
+    """Refuse an option's number that is not finite and > 0, naming the option (the
+    library would name its own argument, after loading the vehicle)."""
+    if not (math.isfinite(value) and value > 0.0):
+        raise ConfigError(f"{what} must be a finite number > 0", key=option, value=value)
+
+
 @app.command()
 def simulate(
     vehicle: Annotated[str, typer.Argument(help="shipped vehicle name or .toml path")] = "rexrov",
@@ -270,6 +277,8 @@ def simulate(
     from auvtrack.sim.integrators import RK4
 
     try:
+        _positive(duration, "--duration", "the simulated time")
+        _positive(dt, "--dt", "the RK4 step")
         earlier = check_output(output, overwrite)
         v = load_vehicle(vehicle)
         events = []
@@ -400,6 +409,7 @@ def track(
     from auvtrack.sim.integrators import RK4
 
     try:
+        _positive(dt, "--dt", "the RK4 step")
         earlier = check_output(output, overwrite)
         v = load_vehicle(vehicle)
         m = vehicle_mission(v, mission)
@@ -676,6 +686,7 @@ def compare_cmd(
     thrust work; write compare.json and compare.png."""
     from auvtrack.cli.compare import COMPARE_FILES, run_comparison
     from auvtrack.cli.run import check_output
+    from auvtrack.experiments.compare import CONTENDERS
 
     if actuators not in ("ideal", "allocated", "static", "full"):
         _fail(
@@ -683,8 +694,19 @@ def compare_cmd(
                 "allowed: ideal, allocated, static, full", key="--actuators", value=actuators
             )
         )
-    names = None if controllers is None else [c.strip() for c in controllers.split(",") if c]
+    names = None if controllers is None else [c.strip() for c in controllers.split(",")]
+    names = None if names is None else [c for c in names if c]
     try:
+        if names is not None:
+            unknown = [c for c in names if c not in CONTENDERS]
+            if unknown or not names:
+                what = "unknown contender(s)" if unknown else "names no contender"
+                raise ConfigError(
+                    f"{what}; allowed, comma-separated: {', '.join(CONTENDERS)}",
+                    key="--controllers",
+                    value=controllers,
+                )
+        _positive(dt, "--dt", "the RK4 step")
         earlier = check_output(output, overwrite, files=COMPARE_FILES)
         kept = f" (the earlier comparison in {output} is kept)" if earlier else ""
         with console.status("running") as status:

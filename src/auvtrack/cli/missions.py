@@ -73,12 +73,16 @@ def plot_mission_file(name_or_path: str | Path, output: str | Path) -> Path:
     Raises
     ------
     ConfigError
-        If the mission cannot be loaded.
+        If the mission cannot be loaded, or the PNG's folder cannot be made or written
+        (:func:`auvtrack.cli.run.check_writable`).
     """
+    from auvtrack.cli.run import check_writable
     from auvtrack.plots.mission import plot_mission
 
     mission = load_mission(name_or_path)
     out = Path(output)
     if out.is_dir():
         out = out / f"{mission.name}.png"
+    # a folder of the path that is a file read 'File exists (EEXIST)' from mkdir
+    check_writable(out.parent)
     return plot_mission(mission, out)
