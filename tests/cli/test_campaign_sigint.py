@@ -134,3 +134,22 @@ def test_sigint_to_a_campaign_on_two_workers(tmp_path: Path) -> None:
     resumed = stable(read_results(out))
     assert len(resumed) == 8
     assert resumed.equals(stable(read_results(serial.directory))), (resumed, serial)
+
+
+def test_the_interrupted_line_counts_what_the_directory_holds(tmp_path: Path) -> None:
+    """The count of the line is the directory's, not the progress report's: a batch written
+    just before the Ctrl-C and not yet reported counts (the first run of the test above
+    read '0 of 8 runs recorded' with a part file written)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from auvtrack.cli.campaign import _recorded
+
+    out = tmp_path / "results"
+    assert _recorded(out, 0) == 0  # nothing there, nothing reported
+    (out / PARTS).mkdir(parents=True)
+    pq.write_table(pa.table({"index": [0, 1]}), out / PARTS / "part-0000000-0000001.parquet")
+    assert _recorded(out, 0) == 2
+    assert _recorded(out, 2) == 2
+    (out / PARTS / "part-0000002-0000002.parquet").write_bytes(b"half written")
+    assert _recorded(out, 1) == 1  # unreadable: as reported
