@@ -234,6 +234,13 @@ def _vector(text: str, n: int, what: str) -> tuple[float, ...]:
     return vals
 
 
+def _positive(value: float, option: str, what: str) -> None:
+    """Refuse an option's number that is not finite and > 0, naming the option (the
+    library would name its own argument, after loading the vehicle)."""
+    if not (math.isfinite(value) and value > 0.0):
+        raise ConfigError(f"{what} must be a finite number > 0", key=option, value=value)
+
+
 @app.command()
 def simulate(
     vehicle: Annotated[str, typer.Argument(help="shipped vehicle name or .toml path")] = "rexrov",
@@ -270,6 +277,8 @@ def simulate(
     from auvtrack.sim.integrators import RK4
 
     try:
+        _positive(duration, "--duration", "the simulated time")
+        _positive(dt, "--dt", "the RK4 step")
         earlier = check_output(output, overwrite)
         v = load_vehicle(vehicle)
         events = []
@@ -400,6 +409,7 @@ def track(
     from auvtrack.sim.integrators import RK4
 
     try:
+        _positive(dt, "--dt", "the RK4 step")
         earlier = check_output(output, overwrite)
         v = load_vehicle(vehicle)
         m = vehicle_mission(v, mission)
@@ -697,6 +707,7 @@ def compare_cmd(
     peak thrust and thrust work; write compare.json and compare.png."""
     from auvtrack.cli.compare import COMPARE_FILES, comparison_base, run_comparison
     from auvtrack.cli.run import check_output
+    from auvtrack.experiments.compare import CONTENDERS
 
     if actuators not in ("ideal", "allocated", "static", "full"):
         _fail(
@@ -706,8 +717,22 @@ def compare_cmd(
         )
     if engine is not None and engine not in ENGINES:
         _fail(ConfigError(f"allowed: {', '.join(ENGINES)}", key="--engine", value=engine))
-    names = None if controllers is None else [c.strip() for c in controllers.split(",") if c]
+    names = None if controllers is None else [c.strip() for c in controllers.split(",")]
+    names = None if names is None else [c for c in names if c]
     try:
+        if names is not None:
+            unknown = [c for c in names if c not in CONTENDERS]
+            if unknown or not names:
+                what = "unknown contender(s)" if unknown else "names no contender"
+                raise ConfigError(
+                    f"{what}; allowed, comma-separated: {', '.join(CONTENDERS)}",
+                    key="--controllers",
+                    value=controllers,
+                )
+        if dt is not None:
+            _positive(dt, "--dt", "the step")
+        if duration is not None:
+            _positive(duration, "--duration", "the simulated time")
         earlier = check_output(output, overwrite, files=COMPARE_FILES)
         kept = f" (the earlier comparison in {output} is kept)" if earlier else ""
         base = comparison_base(
@@ -746,8 +771,13 @@ def plot(
 ) -> None:
     """Regenerate the figures of a saved run into DIR/figures/, without simulating."""
     from auvtrack.cli.reporting import plot_run, require_result
+    from auvtrack.plots.run import FORMATS
 
     skipped: list[str] = []
+    # before the run is read and its figures drawn (seconds), and named as the option
+    for fmt in formats or []:
+        if fmt.lower().lstrip(".") not in FORMATS:
+            _fail(ConfigError(f"allowed: {', '.join(FORMATS)}", key="--format", value=fmt))
     try:
         require_result(run_dir, "plot")
         paths = plot_run(run_dir, formats or ["png", "svg"], skipped=skipped)
