@@ -234,6 +234,13 @@ def _vector(text: str, n: int, what: str) -> tuple[float, ...]:
     return vals
 
 
+def _positive(value: float, option: str, what: str) -> None:
+    """Refuse an option's number that is not finite and > 0, naming the option (the
+    library would name its own argument, after loading the vehicle)."""
+    if not (math.isfinite(value) and value > 0.0):
+        raise ConfigError(f"{what} must be a finite number > 0", key=option, value=value)
+
+
 @app.command()
 def simulate(
     vehicle: Annotated[str, typer.Argument(help="shipped vehicle name or .toml path")] = "rexrov",
@@ -270,6 +277,8 @@ def simulate(
     from auvtrack.sim.integrators import RK4
 
     try:
+        _positive(duration, "--duration", "the simulated time")
+        _positive(dt, "--dt", "the RK4 step")
         earlier = check_output(output, overwrite)
         v = load_vehicle(vehicle)
         events = []
@@ -400,6 +409,7 @@ def track(
     from auvtrack.sim.integrators import RK4
 
     try:
+        _positive(dt, "--dt", "the RK4 step")
         earlier = check_output(output, overwrite)
         v = load_vehicle(vehicle)
         m = vehicle_mission(v, mission)
@@ -658,7 +668,26 @@ def compare_cmd(
             "one); repeatable",
         ),
     ] = None,
-    dt: Annotated[float, typer.Option(help=_h("RK4 step [s]"))] = 0.005,
+    dt: Annotated[
+        float | None,
+        typer.Option(
+            help=_h(
+                "RK4 step [s] (default 0.005 s; exponential RK4's with --actuators full); "
+                "with --engine, that engine's step (default its own)"
+            )
+        ),
+    ] = None,
+    engine: Annotated[
+        str | None,
+        typer.Option(
+            help="integrator, as for auvtrack run: "
+            + "; ".join(f"{k}: {v[0]}" for k, v in ENGINES.items())
+        ),
+    ] = None,
+    duration: Annotated[
+        float | None,
+        typer.Option(help=_h("simulated time [s] (default: the mission's)")),
+    ] = None,
     seed: Annotated[int, typer.Option(help="seed of every random input")] = 0,
     output: Annotated[
         Path, typer.Option("-o", "--output", help=f"output directory; {_HOLDS_EARLIER}")
@@ -671,11 +700,14 @@ def compare_cmd(
     ] = False,
 ) -> None:
     """Run the paper's adaptive law and the baselines (same law without adaptation,
-    computed torque with an exact and a 30 % low model, PID at the same bandwidth) on one
-    mission; print RMS and peak errors, settling after each sample pickup, peak thrust and
-    thrust work; write compare.json and compare.png."""
-    from auvtrack.cli.compare import COMPARE_FILES, run_comparison
+    computed torque with an exact and a 30 % low model, PID at the same bandwidth), and the
+    controllers of the scenario files given with --controller, on one mission: each a
+    scenario with that controller table on this vehicle, mission, actuators and engine, run
+    as auvtrack run runs it. Print RMS and peak errors, settling after each sample pickup,
+    peak thrust and thrust work; write compare.json and compare.png."""
+    from auvtrack.cli.compare import COMPARE_FILES, comparison_base, run_comparison
     from auvtrack.cli.run import check_output
+    from auvtrack.experiments.compare import CONTENDERS
 
     if actuators not in ("ideal", "allocated", "static", "full"):
         _fail(
@@ -683,19 +715,40 @@ def compare_cmd(
                 "allowed: ideal, allocated, static, full", key="--actuators", value=actuators
             )
         )
-    names = None if controllers is None else [c.strip() for c in controllers.split(",") if c]
+    if engine is not None and engine not in ENGINES:
+        _fail(ConfigError(f"allowed: {', '.join(ENGINES)}", key="--engine", value=engine))
+    names = None if controllers is None else [c.strip() for c in controllers.split(",")]
+    names = None if names is None else [c for c in names if c]
     try:
+        if names is not None:
+            unknown = [c for c in names if c not in CONTENDERS]
+            if unknown or not names:
+                what = "unknown contender(s)" if unknown else "names no contender"
+                raise ConfigError(
+                    f"{what}; allowed, comma-separated: {', '.join(CONTENDERS)}",
+                    key="--controllers",
+                    value=controllers,
+                )
+        if dt is not None:
+            _positive(dt, "--dt", "the step")
+        if duration is not None:
+            _positive(duration, "--duration", "the simulated time")
         earlier = check_output(output, overwrite, files=COMPARE_FILES)
         kept = f" (the earlier comparison in {output} is kept)" if earlier else ""
+        base = comparison_base(
+            vehicle,
+            mission,
+            actuators=actuators,
+            dt=dt,
+            seed=seed,
+            engine=None if engine is None else ENGINES[engine][1],
+            duration=duration,
+        )
         with console.status("running") as status:
             table, paths, _ = run_comparison(
-                vehicle,
-                mission,
+                base,
                 output,
                 contenders=names,
-                actuators=actuators,
-                dt=dt,
-                seed=seed,
                 progress=lambda n: status.update(f"running {n}"),
                 scenarios=controller or [],
                 kept=kept,
@@ -718,8 +771,13 @@ def plot(
 ) -> None:
     """Regenerate the figures of a saved run into DIR/figures/, without simulating."""
     from auvtrack.cli.reporting import plot_run, require_result
+    from auvtrack.plots.run import FORMATS
 
     skipped: list[str] = []
+    # before the run is read and its figures drawn (seconds), and named as the option
+    for fmt in formats or []:
+        if fmt.lower().lstrip(".") not in FORMATS:
+            _fail(ConfigError(f"allowed: {', '.join(FORMATS)}", key="--format", value=fmt))
     try:
         require_result(run_dir, "plot")
         paths = plot_run(run_dir, formats or ["png", "svg"], skipped=skipped)
