@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 from scipy.stats import chi2
 
-from auvtrack.dynamics.kinematics import rotation_nb
+from auvtrack.dynamics.kinematics import rotation_nb, skew3
 from auvtrack.errors import ConfigError
 from auvtrack.sensing.compass import CompassRecord
 from auvtrack.sensing.dvl import DvlRecord, beam_matrix
@@ -335,12 +335,12 @@ def predict(
 
 # ------------------------------------------------------------------------------- measure
 @njit(cache=True, error_model="numpy")
-def _skew_times(r: np.ndarray, lv: np.ndarray, out: np.ndarray) -> None:
-    """out = R [l]x (3, 3)."""
+def _rot_cross(r: np.ndarray, lv: np.ndarray, out: np.ndarray) -> None:
+    """out = R S(l) (3, 3), S(l) the cross-product matrix of kinematics.skew3."""
+    s = skew3(lv[0], lv[1], lv[2])
     for i in range(3):
-        out[i, 0] = r[i, 1] * lv[2] - r[i, 2] * lv[1]
-        out[i, 1] = r[i, 2] * lv[0] - r[i, 0] * lv[2]
-        out[i, 2] = r[i, 0] * lv[1] - r[i, 1] * lv[0]
+        for j in range(3):
+            out[i, j] = r[i, 0] * s[0][j] + r[i, 1] * s[1][j] + r[i, 2] * s[2][j]
 
 
 @njit(cache=True, error_model="numpy")
@@ -407,7 +407,7 @@ def measure(
         # z = p_z + (R l)_z ; dtheta -> -(R [l]x)_z
         for i in range(3):
             lv[i] = params[P_L_P + i]
-        _skew_times(r, lv, rl)
+        _rot_cross(r, lv, rl)
         z_hat[0] = x[2] + r[2, 0] * lv[0] + r[2, 1] * lv[1] + r[2, 2] * lv[2]
         h_mat[0, 2] = 1.0
         for j in range(3):
@@ -426,7 +426,7 @@ def measure(
     base = P_L_USBL if kind == KIND_USBL else P_L_GNSS
     for i in range(3):
         lv[i] = params[base + i]
-    _skew_times(r, lv, rl)
+    _rot_cross(r, lv, rl)
     d2 = 0.0
     for i in range(3):
         z_hat[i] = x[i] + r[i, 0] * lv[0] + r[i, 1] * lv[1] + r[i, 2] * lv[2]
