@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 from scipy.stats import chi2
 
-from auvtrack.dynamics.kinematics import rotation_nb, skew3
+from auvtrack.dynamics.kinematics import rotation_from_quaternion, rotation_nb, skew3
 from auvtrack.errors import ConfigError
 from auvtrack.sensing.compass import CompassRecord
 from auvtrack.sensing.dvl import DvlRecord, beam_matrix
@@ -120,21 +120,6 @@ def quat_exp(tx: float, ty: float, tz: float, out: np.ndarray) -> None:
         s = math.sin(0.5 * a) / a
         out[0] = math.cos(0.5 * a)
         out[1], out[2], out[3] = s * tx, s * ty, s * tz
-
-
-@njit(cache=True, error_model="numpy")
-def quat_to_rotation(q: np.ndarray, out: np.ndarray) -> None:
-    """R(q) (3, 3), body -> NED, of a unit quaternion (scalar first)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    out[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    out[0, 1] = 2.0 * (x * y - w * z)
-    out[0, 2] = 2.0 * (x * z + w * y)
-    out[1, 0] = 2.0 * (x * y + w * z)
-    out[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    out[1, 2] = 2.0 * (y * z - w * x)
-    out[2, 0] = 2.0 * (x * z - w * y)
-    out[2, 1] = 2.0 * (y * z + w * x)
-    out[2, 2] = 1.0 - 2.0 * (x * x + y * y)
 
 
 @njit(cache=True, error_model="numpy")
@@ -235,7 +220,7 @@ def error_dynamics(x: np.ndarray, u: np.ndarray, params: np.ndarray, f_mat: np.n
     rbs = np.empty((3, 3))
     _mat3(params, P_RBS, rbs)
     r = np.empty((3, 3))
-    quat_to_rotation(x[6:10], r)
+    rotation_from_quaternion(x[6:10], r)
     fb = np.zeros(3)
     wb = np.zeros(3)
     for i in range(3):
@@ -302,7 +287,7 @@ def mechanise(x: np.ndarray, u: np.ndarray, params: np.ndarray) -> None:
     quat_exp(0.5 * dt * wb[0], 0.5 * dt * wb[1], 0.5 * dt * wb[2], dq)
     quat_mul(x[6:10], dq, qm)
     r = np.empty((3, 3))
-    quat_to_rotation(qm, r)
+    rotation_from_quaternion(qm, r)
     for i in range(3):
         a = r[i, 0] * fb[0] + r[i, 1] * fb[1] + r[i, 2] * fb[2]
         if i == 2:
@@ -354,7 +339,7 @@ def measure(
     aux (3,) the USBL transceiver's NED position. Returns m; z_hat (3,), H (3, 15) and
     R (3, 3) are written in their first m rows. docs/estimation.md gives each h and H."""
     r = np.empty((3, 3))
-    quat_to_rotation(x[6:10], r)
+    rotation_from_quaternion(x[6:10], r)
     _zero2(h_mat)
     _zero2(r_mat)
     scale = params[P_R_SCALE]
@@ -873,7 +858,7 @@ class FilterOutput:
         r = np.empty((3, 3))
         out = np.empty((self.x.shape[0], 3))
         for k in range(self.x.shape[0]):
-            quat_to_rotation(self.x[k, 6:10], r)
+            rotation_from_quaternion(self.x[k, 6:10], r)
             out[k] = self.x[k, 0:3] + r @ lv
         return out
 
