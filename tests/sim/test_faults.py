@@ -378,7 +378,10 @@ def test_fault_table_holds_each_gain_from_its_instant() -> None:
         ThrusterFault(time=0.5, thruster=0, kind="recover"),
         ThrusterFault(time=0.8, thruster=1, kind="efficiency", efficiency=0.9),
     ]
-    times, gain = fault_table(faults, [f"faults[{i}]" for i in range(4)], [None] * 4, 3, 0.0, 1.0)
+    times, gain, offset = fault_table(
+        faults, [f"faults[{i}]" for i in range(4)], [None] * 4, 3, 0.0, 1.0
+    )
     assert np.array_equal(times, [0.2, 0.5, 0.8])
     expected = [[1, 1, 1], [0.3, 1, 1], [1, 0, 1], [1, 0.9, 1]]
     assert np.array_equal(gain, np.array(expected, dtype=float))
+    assert np.array_equal(offset, np.zeros((4, 3)))  # none of these kinds has an offset

@@ -1,18 +1,30 @@
 """Physical thruster faults: what a thruster delivers when it is damaged (docs/faults.md).
 
-A fault is a step, at an instant, of the gain k_i in [0, 1] between the thrust thruster i
-produces (its static characteristic (4)/(39), or the output of its full chain, paper
-Sections 4-6) and the thrust it delivers to the vehicle: ``off`` sets k_i = 0, ``efficiency``
-sets k_i to the given value (an absolute level, not a factor on the gain in force) and
-``recover`` sets k_i = 1. k_i(t) is piecewise constant and right-continuous: the new gain
-holds from the fault's instant on. The controller and the allocation do not know of it
-(no detector yet): they command as before.
+A fault is a step, at an instant, of the gain k_i in [0, 1] and the offset c_i [N] between
+the thrust thruster i produces (its static characteristic (4)/(39), or the output of its
+full chain, paper Sections 4-6) and the thrust it delivers to the vehicle,
+f_del,i = k_i f_prod,i + c_i. Each fault sets both of its thruster's (k_i, c_i):
+
+* ``off``: (0, 0);
+* ``efficiency``: (``efficiency``, 0), an absolute level, not a factor on the gain in
+  force; it clears an offset in force (a new state of the thruster, not a second fault on
+  top of the first);
+* ``stuck``: (0, ``thrust``), a constant delivered thrust whatever is commanded (a jammed
+  pitch or a frozen shaft rate at a given value); ``stuck`` with thrust 0 is ``off``;
+* ``bias``: (k in force, ``thrust``), a thrust added to what the thruster delivers (a
+  fouled or miscalibrated thruster); it keeps the gain in force;
+* ``recover``: (1, 0).
+
+k_i(t) and c_i(t) are piecewise constant and right-continuous: the new values hold from
+the fault's instant on. The controller does not know of them; the allocation learns of
+them only through a detector (:class:`FaultDetectorSpec`).
 
 :func:`fault_table` compiles a run's faults into the table the loop reads
-(:class:`auvtrack.sim.loop.FaultTable`): the distinct fault instants (m,) and the gains
-(m + 1, n) in force before the first and after each; checking every fault against the run
-(a thruster that exists, an instant in the run, no two faults of one thruster at one
-instant) with a :class:`~auvtrack.errors.ConfigError` that names the key.
+(:class:`auvtrack.sim.loop.FaultTable`): the distinct fault instants (m,), the gains and
+the offsets (m + 1, n) in force before the first and after each; checking every fault
+against the run (a thruster that exists, an offset within its thrust limit, an instant in
+the run, no two faults of one thruster at one instant) with a
+:class:`~auvtrack.errors.ConfigError` that names the key.
 """
 
 from __future__ import annotations
@@ -26,12 +38,21 @@ from pydantic import Field
 from auvtrack.errors import ConfigError
 from auvtrack.io.config import Frozen
 
-#: The fault kinds and the gain each sets (None: the fault's ``efficiency``).
-FAULT_KINDS: dict[str, float | None] = {"off": 0.0, "efficiency": None, "recover": 1.0}
+#: The fault kinds and the gain each sets (None: the fault's ``efficiency``; "keep": the
+#: gain in force, for ``bias``).
+FAULT_KINDS: dict[str, float | str | None] = {
+    "off": 0.0,
+    "efficiency": None,
+    "stuck": 0.0,
+    "bias": "keep",
+    "recover": 1.0,
+}
+#: The kinds whose ``thrust`` [N] is the delivered-thrust offset c (required there).
+OFFSET_KINDS = ("stuck", "bias")
 
 
 class ThrusterFault(Frozen):
-    """A step of one thruster's delivered-thrust gain k (module docstring).
+    """A step of one thruster's delivered-thrust gain k and offset c (module docstring).
 
     Attributes
     ----------
@@ -40,39 +61,64 @@ class ThrusterFault(Frozen):
     thruster : int
         Thruster index, 0-based, in the order of the vehicle's thruster layout (the columns
         of B).
-    kind : {"off", "efficiency", "recover"}
-        ``off``: k = 0 (no thrust delivered); ``efficiency``: k = ``efficiency``;
-        ``recover``: k = 1.
+    kind : {"off", "efficiency", "stuck", "bias", "recover"}
+        ``off``: (k, c) = (0, 0) (no thrust delivered); ``efficiency``: (``efficiency``, 0);
+        ``stuck``: (0, ``thrust``); ``bias``: (k in force, ``thrust``); ``recover``: (1, 0).
     efficiency : float, optional
         The gain k in [0, 1] of an ``efficiency`` fault (required there, and only there).
+    thrust : float, optional
+        The offset c [N] of a ``stuck`` or ``bias`` fault (required there, and only there),
+        |thrust| <= the thruster's limit f_max (checked against the run).
     """
 
     time: float = Field(allow_inf_nan=False)
     thruster: int = Field(ge=0)
-    kind: Literal["off", "efficiency", "recover"]
+    kind: Literal["off", "efficiency", "stuck", "bias", "recover"]
     efficiency: float | None = Field(default=None, ge=0.0, le=1.0, allow_inf_nan=False)
+    thrust: float | None = Field(default=None, allow_inf_nan=False)
 
-    def gain(self) -> float:
-        """The gain k this fault sets."""
+    def gain(self, k_prev: float = 1.0) -> float:
+        """The gain k this fault sets, ``k_prev`` the one in force before it (kept by
+        ``bias``)."""
         k = FAULT_KINDS[self.kind]
         if k is None:
             assert self.efficiency is not None
             return float(self.efficiency)
+        if k == "keep":
+            return float(k_prev)
+        assert isinstance(k, float)
         return k
 
+    def offset(self) -> float:
+        """The offset c [N] this fault sets (0 for the kinds without ``thrust``)."""
+        if self.kind in OFFSET_KINDS:
+            assert self.thrust is not None
+            return float(self.thrust)
+        return 0.0
+
     def describe(self) -> str:
-        """A short label: ``thruster 2 off``, ``thruster 0 at 50 % efficiency``."""
+        """A short label: ``thruster 2 off``, ``thruster 0 at 50 % efficiency``,
+        ``thruster 1 stuck at 150 N``, ``thruster 3 biased by -20 N``."""
         if self.kind == "efficiency":
             return f"thruster {self.thruster} at {100.0 * self.gain():g} % efficiency"
+        if self.kind == "stuck":
+            return f"thruster {self.thruster} stuck at {self.offset():g} N"
+        if self.kind == "bias":
+            return f"thruster {self.thruster} biased by {self.offset():g} N"
         return f"thruster {self.thruster} {'off' if self.kind == 'off' else 'recovered'}"
 
 
 def check_fault(
-    fault: ThrusterFault, key: str, file: str | None = None, n_thrusters: int | None = None
+    fault: ThrusterFault,
+    key: str,
+    file: str | None = None,
+    n_thrusters: int | None = None,
+    f_max: np.ndarray | None = None,
 ) -> None:
-    """The checks of one fault alone: ``efficiency`` given with that kind only, and a
-    thruster that exists (when ``n_thrusters`` is known). ``key``: where the fault is
-    (``faults[2]``, ``events[4]``)."""
+    """The checks of one fault alone: ``efficiency`` given with that kind only, ``thrust``
+    with ``stuck`` and ``bias`` only, a thruster that exists (when ``n_thrusters`` is
+    known) and |thrust| within its limit (when the limits ``f_max`` (n,) [N] are known).
+    ``key``: where the fault is (``faults[2]``, ``events[4]``)."""
     if (fault.kind == "efficiency") != (fault.efficiency is not None):
         problem = (
             "an 'efficiency' fault needs the gain 'efficiency' in [0, 1]"
@@ -85,6 +131,19 @@ def check_fault(
             key=f"{key}.efficiency",
             value=fault.efficiency,
             has_value=fault.efficiency is not None,
+        )
+    if (fault.kind in OFFSET_KINDS) != (fault.thrust is not None):
+        problem = (
+            f"a {fault.kind!r} fault needs the delivered-thrust offset 'thrust' [N]"
+            if fault.kind in OFFSET_KINDS
+            else f"'thrust' applies only to kinds 'stuck' and 'bias', not {fault.kind!r}"
+        )
+        raise ConfigError(
+            problem,
+            file=file,
+            key=f"{key}.thrust",
+            value=fault.thrust,
+            has_value=fault.thrust is not None,
         )
     if n_thrusters is not None and not fault.thruster < n_thrusters:
         where = (
@@ -99,6 +158,16 @@ def check_fault(
             key=f"{key}.thruster",
             value=fault.thruster,
         )
+    if f_max is not None and fault.thrust is not None:
+        limit = float(np.asarray(f_max, dtype=float)[fault.thruster])
+        if not abs(fault.thrust) <= limit:
+            raise ConfigError(
+                f"|thrust| must not exceed thruster {fault.thruster}'s limit f_max = "
+                f"{limit:g} N (the allocation's max_thrust): a thruster cannot deliver more",
+                file=file,
+                key=f"{key}.thrust",
+                value=fault.thrust,
+            )
 
 
 def check_no_conflict(
@@ -129,8 +198,10 @@ def fault_table(
     n_thrusters: int,
     t0: float,
     t_end: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The piecewise-constant gains k(t) of a run, checked (module docstring).
+    f_max: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The piecewise-constant gains k(t) and offsets c(t) of a run, checked (module
+    docstring).
 
     Parameters
     ----------
@@ -141,6 +212,8 @@ def fault_table(
     n_thrusters : int
     t0, t_end : float
         The run [s]; every fault instant must lie in [t0, t_end].
+    f_max : (n_thrusters,) ndarray, optional
+        The thrust limits [N] a ``stuck`` or ``bias`` thrust must keep within.
 
     Returns
     -------
@@ -149,9 +222,11 @@ def fault_table(
     gain : (m + 1, n_thrusters) ndarray
         Row 0: ones (before the first fault); row j: the gains from ``times[j - 1]`` on.
         k(t) = gain[number of times <= t].
+    offset : (m + 1, n_thrusters) ndarray
+        The offsets c [N] likewise (row 0: zeros).
     """
     for f, key, file in zip(faults, keys, files, strict=True):
-        check_fault(f, key, file, n_thrusters)
+        check_fault(f, key, file, n_thrusters, f_max)
         if not t0 <= f.time <= t_end:
             raise ConfigError(
                 f"the fault at t = {f.time:g} s lies outside the run [{t0:g}, {t_end:g}] s",
@@ -162,12 +237,14 @@ def fault_table(
     check_no_conflict(faults, keys, files)
     times = np.unique(np.array([f.time for f in faults], dtype=float))
     gain = np.ones((times.shape[0] + 1, n_thrusters))
+    offset = np.zeros((times.shape[0] + 1, n_thrusters))
     order = sorted(range(len(faults)), key=lambda j: faults[j].time)
     for j in order:
         f = faults[j]
         row = int(np.searchsorted(times, f.time)) + 1
-        gain[row:, f.thruster] = f.gain()
-    return times, gain
+        gain[row:, f.thruster] = f.gain(float(gain[row - 1, f.thruster]))
+        offset[row:, f.thruster] = f.offset()
+    return times, gain, offset
 
 
 class FaultDetectorSpec(Frozen):
@@ -178,8 +255,9 @@ class FaultDetectorSpec(Frozen):
     kind : {"none", "ideal"}
         ``none``: nothing (the allocation keeps the healthy layout; the default, so that
         existing runs do not change). ``ideal``: an idealised detector that reports each
-        true fault, its thruster and its gain exactly, ``delay`` seconds after it happens
-        (a recovery too); the allocation then works with the known gains k_hat (below).
+        true fault, its thruster, its gain and its offset exactly, ``delay`` seconds after
+        it happens (a recovery too); the allocation then works with the known gains k_hat
+        and offsets c_hat (docs/faults.md).
     delay : float
         Detection delay [s], >= 0 (``ideal`` only).
     """
@@ -193,11 +271,19 @@ class FaultDetectorSpec(Frozen):
 
 
 def detected_table(
-    times: np.ndarray, gain: np.ndarray, delay: float, t_end: float
-) -> tuple[np.ndarray, np.ndarray]:
+    times: np.ndarray,
+    gain: np.ndarray,
+    delay: float,
+    t_end: float,
+    offset: np.ndarray | None = None,
+) -> tuple[np.ndarray, ...]:
     """The gains k_hat(t) an idealised detector reports: the fault table (``times`` (m,),
     ``gain`` (m + 1, n)) delayed by ``delay``, k_hat(t) = k(t - delay), with the instants
-    that fall after ``t_end`` dropped (not reached in the run)."""
+    that fall after ``t_end`` dropped (not reached in the run); given the offsets
+    ``offset`` (m + 1, n) [N], also c_hat(t) = c(t - delay), as a third array."""
     shifted = np.asarray(times, dtype=float) + float(delay)
     keep = int(np.searchsorted(shifted, t_end, side="right"))
-    return shifted[:keep].copy(), np.asarray(gain, dtype=float)[: keep + 1].copy()
+    out = (shifted[:keep].copy(), np.asarray(gain, dtype=float)[: keep + 1].copy())
+    if offset is None:
+        return out
+    return (*out, np.asarray(offset, dtype=float)[: keep + 1].copy())

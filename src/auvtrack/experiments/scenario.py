@@ -22,7 +22,7 @@ import numpy as np
 from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from auvtrack.actuators.allocation import AllocationSpec
-from auvtrack.actuators.faults import FaultDetectorSpec, ThrusterFault
+from auvtrack.actuators.faults import OFFSET_KINDS, FaultDetectorSpec, ThrusterFault
 from auvtrack.actuators.observer import ObserverSpec
 from auvtrack.control.pid import PIDGains
 from auvtrack.control.speed_gradient import SpeedGradientGains
@@ -306,7 +306,7 @@ class ScenarioSpec(Frozen):
     mission: str = "sampling"
     duration: float | None = Field(default=None, gt=0.0)
     variations: tuple[Variation, ...] = ()
-    #: physical thruster faults ([[faults]] time, thruster, kind, efficiency;
+    #: physical thruster faults ([[faults]] time, thruster, kind, efficiency, thrust;
     #: docs/faults.md), added to the mission's thruster_fault events
     faults: tuple[ThrusterFault, ...] = ()
     controller: ControllerSpec = SpeedGradientController()
@@ -403,6 +403,14 @@ class ScenarioSpec(Frozen):
                     "an 'efficiency' fault needs the gain 'efficiency' in [0, 1]"
                     if fault.kind == "efficiency"
                     else f"'efficiency' applies only to kind 'efficiency', not {fault.kind!r}",
+                )
+            if (fault.kind in OFFSET_KINDS) != (fault.thrust is not None):
+                refuse(
+                    ("faults", i, "thrust"),
+                    fault.thrust,
+                    f"a {fault.kind!r} fault needs the delivered-thrust offset 'thrust' [N]"
+                    if fault.kind in OFFSET_KINDS
+                    else f"'thrust' applies only to kinds 'stuck' and 'bias', not {fault.kind!r}",
                 )
             at = (fault.thruster, fault.time)
             if at in seen_faults:

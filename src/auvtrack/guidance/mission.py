@@ -280,17 +280,23 @@ class ThrusterFaultEvent(_TimedEvent):
     thruster : int
         Thruster index, 0-based, in the vehicle's thruster layout (checked against the
         run's thrusters when it is built).
-    fault : {"off", "efficiency", "recover"}
+    fault : {"off", "efficiency", "stuck", "bias", "recover"}
         ``off``: no thrust delivered (k = 0); ``efficiency``: the delivered thrust is
-        ``efficiency`` times the produced one; ``recover``: back to k = 1.
+        ``efficiency`` times the produced one; ``stuck``: the thruster delivers ``thrust``
+        whatever it is commanded; ``bias``: ``thrust`` is added to what it delivers;
+        ``recover``: back to k = 1 and no offset.
     efficiency : float, optional
         The gain k in [0, 1] of an ``efficiency`` fault (required there, and only there).
+    thrust : float, optional
+        The offset [N] of a ``stuck`` or ``bias`` fault (required there, and only there),
+        within the thruster's limit (checked against the run's thrusters).
     """
 
     kind: Literal["thruster_fault"]
     thruster: int = Field(ge=0)
-    fault: Literal["off", "efficiency", "recover"]
+    fault: Literal["off", "efficiency", "stuck", "bias", "recover"]
     efficiency: float | None = Field(default=None, ge=0.0, le=1.0, allow_inf_nan=False)
+    thrust: float | None = Field(default=None, allow_inf_nan=False)
 
 
 #: Any mission event; the ``kind`` key tells which. New kinds are new models added to this
@@ -783,7 +789,13 @@ def _resolve_event(
     """The records, the compiled object and the key that sets the instant of one event."""
     t, wp, tkey = _event_time(ctx, ev, key)
     if isinstance(ev, ThrusterFaultEvent):
-        fault = ThrusterFault(time=t, thruster=ev.thruster, kind=ev.fault, efficiency=ev.efficiency)
+        fault = ThrusterFault(
+            time=t,
+            thruster=ev.thruster,
+            kind=ev.fault,
+            efficiency=ev.efficiency,
+            thrust=ev.thrust,
+        )
         check_fault(fault, key, ctx.file)
         label = ev.label or fault.describe()
         return [MissionEvent(t, "thruster_fault", label, key, wp, change=fault)], fault, tkey

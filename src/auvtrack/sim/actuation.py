@@ -244,26 +244,41 @@ def known_right_inverse(alloc: Allocator, gain: np.ndarray) -> tuple[np.ndarray,
 
 def allocation_work(
     setup: ActuatorSetup,
-    faults: tuple[np.ndarray, np.ndarray] | None,
+    faults: tuple[np.ndarray, ...] | None,
     t_end: float,
 ) -> AllocationWork:
-    """The allocation's record in the loop context: the gains its detector reports (none
-    without a detector or faults) and the known layouts with their inverses
-    (:class:`AllocationWork`); with method ``constrained`` also the bounds, the problem
-    of the spec and the solver's address (:func:`auvtrack.sim.solver_abi.solver_address`:
-    compiled on the first such run in a process)."""
+    """The allocation's record in the loop context: the gains and offsets its detector
+    reports (none without a detector or faults; ``faults`` is (times, gain[, offset]) of
+    :func:`auvtrack.actuators.faults.fault_table`), the known layouts with their inverses
+    and the known offsets' wrench B c_hat per segment (:class:`AllocationWork`); with
+    method ``constrained`` also the bounds, the problem of the spec and the solver's
+    address (:func:`auvtrack.sim.solver_abi.solver_address`: compiled on the first such
+    run in a process)."""
     alloc = setup.allocator
     n = alloc.n_thrusters
     if faults is not None and setup.detector.active:
-        times, gain = detected_table(faults[0], faults[1], setup.detector.delay, t_end)
+        f_off = faults[2] if len(faults) > 2 else np.zeros_like(faults[1])
+        times, gain, offset = detected_table(
+            faults[0], faults[1], setup.detector.delay, t_end, f_off
+        )
     else:
-        times, gain = np.zeros(0), np.ones((1, n))
+        times, gain, offset = np.zeros(0), np.ones((1, n)), np.zeros((1, n))
     m1 = gain.shape[0]
     b = np.empty((m1, 6, n))
     b_pinv = np.empty((m1, n, 6))
+    offset_w = np.zeros((m1, 6))
     for j in range(m1):
         b[j], b_pinv[j] = known_right_inverse(alloc, gain[j])
-    known = pinv_allocation_work(np.ascontiguousarray(times), np.ascontiguousarray(gain), b, b_pinv)
+        if np.any(offset[j] != 0.0):
+            offset_w[j] = alloc.B @ offset[j]
+    known = pinv_allocation_work(
+        np.ascontiguousarray(times),
+        np.ascontiguousarray(gain),
+        b,
+        b_pinv,
+        np.ascontiguousarray(offset),
+        offset_w,
+    )
     if not setup.constrained:
         return known
     f_max = np.asarray(alloc.f_max, dtype=float)

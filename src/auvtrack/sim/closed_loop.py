@@ -389,7 +389,8 @@ class ClosedLoop:
         fault_arrays = None
         if all_faults:
             n_thr = 0 if act_arrays is None or act_mode == IDEAL else len(act_arrays[2])
-            fault_arrays = fault_table(all_faults, f_keys, f_files, n_thr, t0, t_end)
+            f_lim = None if act_arrays is None or act_mode == IDEAL else act_arrays[2]
+            fault_arrays = fault_table(all_faults, f_keys, f_files, n_thr, t0, t_end, f_lim)
             f_breaks = fault_arrays[0]
             breaks = np.unique(
                 np.concatenate([breaks, f_breaks[(f_breaks > t0) & (f_breaks < t_end)]])

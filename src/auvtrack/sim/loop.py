@@ -62,9 +62,10 @@ plant_ws           plant workspace (N_PLANT_WS, 6, 6)
                    (:func:`auvtrack.dynamics.model.plant_workspace`)
 va_zero            zeros (n,): the inflow the ideal shaft rate of the full thrusters assumes
                    when the inflow is not known to the controller
-faults             :class:`FaultTable`: the physical thruster faults, the gain k_i(t) between
-                   the thrust each thruster produces and the thrust it delivers
-                   (:mod:`auvtrack.actuators.faults`; no instants: no faults, k = 1)
+faults             :class:`FaultTable`: the physical thruster faults, the gain k_i(t) and the
+                   offset c_i(t) between the thrust each thruster produces and the thrust
+                   it delivers, k f + c (:mod:`auvtrack.actuators.faults`; no instants: no
+                   faults, k = 1, c = 0)
 alloc              :class:`AllocationWork`: what the allocation knows of the faults (the
                    detected gains k_hat(t) and the layouts B diag(k_hat) with their right
                    inverses) and, for the constrained allocation, its bounds, arrays, warm
@@ -242,19 +243,22 @@ class ChainContext(NamedTuple):
 
 class FaultTable(NamedTuple):
     """The physical thruster faults (:func:`auvtrack.actuators.faults.fault_table`): the
-    distinct fault instants ``times`` (m,) [s] and the gains ``gain`` (m + 1, n) in force
-    before the first (ones) and from each on. k_i on the segment of ``side`` is
-    gain[number of times <= side, i] (right-continuous; the instants are breakpoints of the
-    run, so a step never straddles one). The delivered thrust is k_i times the produced
-    one; the controller and the allocation do not see k (docs/faults.md)."""
+    distinct fault instants ``times`` (m,) [s], the gains ``gain`` (m + 1, n) in force
+    before the first (ones) and from each on, and the offsets ``offset`` (m + 1, n) [N]
+    likewise (zeros before the first; non-zero for ``stuck`` and ``bias``). k_i and c_i on
+    the segment of ``side`` are row number-of-times-<=-side (right-continuous; the
+    instants are breakpoints of the run, so a step never straddles one). The delivered
+    thrust is k_i f_prod,i + c_i; the controller does not see k or c, the allocation only
+    through a detector (docs/faults.md)."""
 
     times: np.ndarray
     gain: np.ndarray
+    offset: np.ndarray
 
 
 def no_faults(n_thr: int) -> FaultTable:
-    """The table of a run without faults: no instants, k = 1."""
-    return FaultTable(np.zeros(0), np.ones((1, n_thr)))
+    """The table of a run without faults: no instants, k = 1, c = 0."""
+    return FaultTable(np.zeros(0), np.ones((1, n_thr)), np.zeros((1, n_thr)))
 
 
 class AllocationWork(NamedTuple):
@@ -268,7 +272,10 @@ class AllocationWork(NamedTuple):
     reports; none: the healthy layout throughout); ``gain`` (m + 1, n): k_hat on each
     segment (right-continuous, as :class:`FaultTable`); ``b`` (m + 1, 6, n) = B diag(k_hat)
     and ``b_pinv`` (m + 1, n, 6) its (weighted) right inverse (row 0: the healthy B and
-    B^+ exactly).
+    B^+ exactly); ``offset`` (m + 1, n) [N] the known offsets c_hat of ``stuck`` and
+    ``bias`` faults and ``offset_w`` (m + 1, 6) their wrench B c_hat, which the allocation
+    subtracts from the commanded wrench before it allocates (f = B_hat^+ (tau - B c_hat));
+    a segment whose offset wrench is zero allocates tau itself (no arithmetic).
 
     The constrained allocation's (empty, and ``solver`` 0, for the pseudo-inverse):
     ``lo``, ``hi`` (m + 1, n): the bounds on each segment ([-f_max, f_max], [0, 0] for a
@@ -284,6 +291,8 @@ class AllocationWork(NamedTuple):
     gain: np.ndarray
     b: np.ndarray
     b_pinv: np.ndarray
+    offset: np.ndarray
+    offset_w: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
     wrench_w: np.ndarray
@@ -311,16 +320,23 @@ class AllocationWork(NamedTuple):
 
 
 def pinv_allocation_work(
-    times: np.ndarray, gain: np.ndarray, b: np.ndarray, b_pinv: np.ndarray
+    times: np.ndarray,
+    gain: np.ndarray,
+    b: np.ndarray,
+    b_pinv: np.ndarray,
+    offset: np.ndarray | None = None,
+    offset_w: np.ndarray | None = None,
 ) -> AllocationWork:
-    """The record of the (weighted) pseudo-inverse on these known layouts: the constrained
-    allocator's arrays empty and no solver."""
+    """The record of the (weighted) pseudo-inverse on these known layouts (no ``offset``:
+    none known, zeros): the constrained allocator's arrays empty and no solver."""
     m1 = gain.shape[0]
     return AllocationWork(
         times=times,
         gain=gain,
         b=b,
         b_pinv=b_pinv,
+        offset=np.zeros_like(gain) if offset is None else np.ascontiguousarray(offset),
+        offset_w=np.zeros((m1, 6)) if offset_w is None else np.ascontiguousarray(offset_w),
         lo=np.zeros((m1, 0)),
         hi=np.zeros((m1, 0)),
         wrench_w=np.zeros(0),
@@ -431,13 +447,14 @@ def make_context(
     chain: tuple[np.ndarray, ...] | None = None,
     n_ctrl: int = 0,
     sampled: bool = False,
-    faults: tuple[np.ndarray, np.ndarray] | None = None,
+    faults: tuple[np.ndarray, ...] | None = None,
     alloc: AllocationWork | None = None,
     alloc_method: int = ALLOC_PINV,
 ) -> LoopContext:
     """The context of :func:`system_rhs` (:class:`LoopContext`; the module docstring).
 
-    ``faults``: (times (m,), gain (m + 1, n)) of :class:`FaultTable` (None: no faults).
+    ``faults``: (times (m,), gain (m + 1, n)[, offset (m + 1, n)]) of :class:`FaultTable`
+    (None: no faults; no offset: zeros).
     ``alloc``: the allocation's :class:`AllocationWork` (None: it knows of no fault and
     uses B^+; ``alloc_method`` ALLOC_CONSTRAINED needs one).
     The thrust-error tracking starts off; :func:`track_thrust_error` starts it."""
@@ -472,12 +489,17 @@ def make_context(
     if faults is None:
         fault_tab = no_faults(n_thr)
     else:
+        f_gain = np.ascontiguousarray(faults[1], dtype=float)
+        f_off = np.zeros_like(f_gain) if len(faults) < 3 else faults[2]
         fault_tab = FaultTable(
             np.ascontiguousarray(faults[0], dtype=float),
-            np.ascontiguousarray(faults[1], dtype=float),
+            f_gain,
+            np.ascontiguousarray(f_off, dtype=float),
         )
         if fault_tab.gain.shape != (fault_tab.times.shape[0] + 1, n_thr):
             raise ValueError("the fault gains must be (number of instants + 1, thrusters)")
+        if fault_tab.offset.shape != fault_tab.gain.shape:
+            raise ValueError("the fault offsets must have the shape of the gains")
         if fault_tab.times.shape[0] and actuator_mode == IDEAL:
             raise ValueError("thruster faults need thrusters (not ideal actuators)")
     if alloc is None:
@@ -486,6 +508,8 @@ def make_context(
         raise ValueError("the constrained allocation needs its solver's record, and only it")
     if alloc.gain.shape != (alloc.times.shape[0] + 1, n_thr):
         raise ValueError("the known gains must be (number of instants + 1, thrusters)")
+    if alloc.offset.shape != alloc.gain.shape or alloc.offset_w.shape != (alloc.gain.shape[0], 6):
+        raise ValueError("the known offsets must be (segments, n), their wrench (segments, 6)")
     ref = tuple(np.ascontiguousarray(a, dtype=float).copy() for a in reference)
     gains = tuple(np.ascontiguousarray(a, dtype=float) for a in gains)
     flags = np.array(
@@ -548,11 +572,15 @@ def _allocation(
     f_max: np.ndarray,
     direct: bool,
     f_cmd: np.ndarray,
+    shift: bool,
+    w: np.ndarray,
     sig: np.ndarray,
 ) -> None:
     """f = B^+ tau_cmd (or, ``direct``, the thrusts f_cmd a controller commands) with
     saturation (eq. (3)) into the signals, with the scale factor and the wrench the
-    saturation withholds (zero, not rounding noise, when unsaturated)."""
+    saturation withholds (zero, not rounding noise, when unsaturated). ``shift``: the
+    wrench allocated is tau_cmd - w, w (6,) the known offsets' wrench B c_hat (only then is
+    w subtracted: a run without known offsets keeps its arithmetic)."""
     n_thr = f_max.shape[0]
     f = sig[SIG_F : SIG_F + n_thr]
     # f = B^+ tau_cmd (what allocate() computes before its saturation), or the commanded
@@ -560,6 +588,12 @@ def _allocation(
     if direct:
         for i in range(n_thr):
             f[i] = f_cmd[i]
+    elif shift:
+        for i in range(n_thr):
+            s = 0.0
+            for j in range(6):
+                s += b_pinv[i, j] * (sig[SIG_TAU_CMD + j] - w[j])
+            f[i] = s
     else:
         for i in range(n_thr):
             s = 0.0
@@ -572,6 +606,8 @@ def _allocation(
         s = 0.0
         if scale < 1.0:
             s = sig[SIG_TAU_CMD + i]
+            if shift and not direct:
+                s -= w[i]
             for j in range(n_thr):
                 s -= b[i, j] * f[j]
         sig[SIG_DEFICIT + i] = s
@@ -588,28 +624,36 @@ def _segment(side: float, times: np.ndarray) -> int:
 
 
 @njit(cache=True, error_model="numpy")
-def _constrained(j: int, al: Any, sig: np.ndarray) -> None:
-    """The constrained allocation of the commanded wrench (the signals' tau_cmd) on the
+def _constrained(j: int, al: Any, shift: bool, sig: np.ndarray) -> None:
+    """The constrained allocation of the commanded wrench (the signals' tau_cmd; ``shift``:
+    tau_cmd - B c_hat, the known offsets' wrench ``al.offset_w[j]`` taken out) on the
     known layout of segment j (:class:`AllocationWork`) into the signals' f block, with
-    the wrench it leaves out (tau_cmd - B_j f), its "scale" (1 where it delivers tau_cmd to
-    ATTAINED_RTOL, else ||B_j f|| / ||tau_cmd||) and its working set (B_ACTIVE block:
+    the wrench it leaves out (that wrench - B_j f), its "scale" (1 where it delivers it to
+    ATTAINED_RTOL, else ||B_j f|| / ||wrench||) and its working set (B_ACTIVE block:
     constrained.FREE, AT_LO, AT_HI, FIXED). The same wrench on the same segment as the
     call before reuses that solution (a held command: one solve per sample); a new segment
     starts cold, otherwise the solver starts from the previous solution."""
     f_last, state, tau_last, key, counts = al.f_last, al.state, al.tau_last, al.key, al.counts
     b = al.b[j]
+    w = al.offset_w[j]
     n_thr = f_last.shape[0]
     same = key[0] == j
     if same:
         for a in range(6):
-            if sig[SIG_TAU_CMD + a] != tau_last[a]:
+            t_a = sig[SIG_TAU_CMD + a]
+            if shift:
+                t_a -= w[a]
+            if t_a != tau_last[a]:
                 same = False
                 break
     if same:
         counts[AC_REUSED] += 1
     else:
         for a in range(6):
-            tau_last[a] = sig[SIG_TAU_CMD + a]
+            t_a = sig[SIG_TAU_CMD + a]
+            if shift:
+                t_a -= w[a]
+            tau_last[a] = t_a
         status = call_solver(
             al.solver[0],
             tau_last.ctypes.data,
@@ -641,9 +685,12 @@ def _constrained(j: int, al: Any, sig: np.ndarray) -> None:
         s = 0.0
         for k in range(n_thr):
             s += b[i, k] * f_last[k]
-        d = sig[SIG_TAU_CMD + i] - s
+        t_i = sig[SIG_TAU_CMD + i]
+        if shift:
+            t_i -= w[i]
+        d = t_i - s
         sig[SIG_DEFICIT + i] = d
-        n_tau += sig[SIG_TAU_CMD + i] * sig[SIG_TAU_CMD + i]
+        n_tau += t_i * t_i
         n_err += d * d
         n_del += s * s
     for k in range(n_thr):
@@ -724,13 +771,20 @@ def thrust_peak_here(t: float, ctx: Any) -> None:
 
 
 @njit(cache=True, inline="always")
-def _thruster_faults(side: float, times: np.ndarray, gain: np.ndarray, sig: np.ndarray) -> None:
-    """The delivered thrust k_i f_i in place of the produced f_i (the signals' f block), k
-    from the fault table on the segment of ``side`` (:class:`FaultTable`)."""
+def _thruster_faults(
+    side: float, times: np.ndarray, gain: np.ndarray, offset: np.ndarray, sig: np.ndarray
+) -> None:
+    """The delivered thrust k_i f_i + c_i in place of the produced f_i (the signals' f
+    block), k and c from the fault table on the segment of ``side`` (:class:`FaultTable`).
+    A zero offset is not added (no arithmetic: a run with gains only keeps its bits, and a
+    produced -0.0 stays -0.0)."""
     n_thr = gain.shape[1]
     j = _segment(side, times)
     for i in range(n_thr):
         sig[SIG_F + i] *= gain[j, i]
+        c = offset[j, i]
+        if c != 0.0:
+            sig[SIG_F + i] += c
 
 
 @njit(cache=True, inline="always")
@@ -795,7 +849,7 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
     ch, y = ctx.chain.arrays, ctx.chain.y
     gamma_diag, vec, mat = ctx.gamma_diag, ctx.vec_ws, ctx.mat_ws
     pws, va_zero = ctx.plant_ws, ctx.va_zero
-    f_times, f_gain = ctx.faults.times, ctx.faults.gain
+    f_times, f_gain, f_offset = ctx.faults.times, ctx.faults.gain, ctx.faults.offset
     al = ctx.alloc
     a_times = al.times
     constrained = flags[F_ALLOC] == ALLOC_CONSTRAINED
@@ -865,15 +919,20 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
     if mode != IDEAL:
         # the layout the allocation knows: the healthy B and B^+ throughout when nothing is
         # detected (no arithmetic for it then), else the one of this segment
+        # (and the wrench of the offsets it knows, taken out of tau_cmd where non-zero)
         b_k, b_kp = b, b_pinv
         j = 0
+        shift = False
         if a_times.shape[0] > 0:
             j = _segment(side, a_times)
             b_k, b_kp = al.b[j], al.b_pinv[j]
+            for a in range(6):
+                if al.offset_w[j, a] != 0.0:
+                    shift = True
         if constrained and not direct:
-            _constrained(j, al, sig)
+            _constrained(j, al, shift, sig)
         else:
-            _allocation(sat_mode, b_k, b_kp, f_max, direct, f_cmd, sig)
+            _allocation(sat_mode, b_k, b_kp, f_max, direct, f_cmd, shift, al.offset_w[j], sig)
     nu = x[6:12] if attitude == EULER else x[7:13]
     if mode == STATIC:
         _static_thrusters(inflow_known, nu, pos, dirs, k1, k2, n_max, sig)
@@ -887,10 +946,11 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
         z = x[c0 : c0 + n_z]
         obs.chain_rhs(z, f_id, v_a if inflow_known else va_zero, v_a, ch, out[c0 : c0 + n_z], y)
         _chain_signals(n_thr, z, y, sig)
-    # the physical faults: what the thrusters deliver (the controller and the allocation
-    # above do not know k); no instants, no faults (and no arithmetic: bit-identical runs)
+    # the physical faults: what the thrusters deliver, k f + c (the controller and the
+    # allocation above know k only through a detector); no instants, no faults (and no
+    # arithmetic: bit-identical runs)
     if f_times.shape[0] > 0:
-        _thruster_faults(side, f_times, f_gain, sig)
+        _thruster_faults(side, f_times, f_gain, f_offset, sig)
     _thrust_wrench(mode, b, sig, tau_t)
     if ctrl == PID and sig[SIG_SCALE] < 1.0 and not sampled:
         pid_back_calculation_ws(

@@ -185,12 +185,13 @@ def _signals(
     return out
 
 
-def fault_gains(faults: Any, t_log: np.ndarray) -> np.ndarray:
+def fault_gains(faults: Any, t_log: np.ndarray, field: str = "gain") -> np.ndarray:
     """k_i at each log instant (n, n_thr) from the loop's fault table
     (:class:`auvtrack.sim.loop.FaultTable`, or the known gains of
-    :class:`auvtrack.sim.loop.AllocationWork`), right-continuous like the loop's signals."""
+    :class:`auvtrack.sim.loop.AllocationWork`), right-continuous like the loop's signals;
+    ``field`` "offset": the offsets c_i [N] instead."""
     rows = np.searchsorted(faults.times, np.asarray(t_log, dtype=float), side="right")
-    return np.asarray(faults.gain)[rows].copy()
+    return np.asarray(getattr(faults, field))[rows].copy()
 
 
 def actuator_channels(
@@ -227,6 +228,22 @@ def actuator_channels(
             "fault gain k per thruster: delivered / produced thrust (1 healthy, 0 off; "
             "docs/faults.md)",
         )
+        if np.any(ctx.faults.offset != 0.0):
+            ch["fault_offset"] = Channel(
+                fault_gains(ctx.faults, t_log, "offset"),
+                "N",
+                ("thruster",),
+                "fault offset c per thruster: delivered = k produced + c (stuck, bias; "
+                "docs/faults.md)",
+            )
+        if detector_on and np.any(ctx.alloc.offset != 0.0):
+            ch["fault_offset_known"] = Channel(
+                fault_gains(ctx.alloc, t_log, "offset"),
+                "N",
+                ("thruster",),
+                "fault offset c_hat per thruster as the detector reports it to the allocation "
+                "(docs/faults.md)",
+            )
         if ctx.alloc.times.shape[0] or detector_on:
             ch["fault_gain_known"] = Channel(
                 fault_gains(ctx.alloc, t_log),
