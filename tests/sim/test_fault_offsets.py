@@ -310,3 +310,33 @@ def test_a_thrust_beyond_the_thrusters_limit(rexrov: Any) -> None:
     # at the limit itself it runs (the premise of the refusal is the excess)
     ok = _run(rexrov, faults=[_stuck(thrust=-f_max)])
     assert np.all(np.asarray(ok["f_thr"])[ok.time >= T_FAULT, TH] == -f_max)
+
+
+def test_a_thrust_beyond_the_limit_in_a_scenario_or_a_mission_event(rexrov: Any) -> None:
+    """The limit is known when the run is built: a scenario's fault and a mission event are
+    refused there, each under its own key (the mission's with its file)."""
+    from auvtrack.experiments.scenario import run_scenario
+
+    f_max = float(np.asarray(ActuatorSetup.build(rexrov).f_max)[TH])
+    fault = {"time": 0.5, "thruster": TH, "kind": "stuck", "thrust": 1.01 * f_max}
+    spec = validate(
+        ScenarioSpec,
+        {"name": "stuck", "duration": 1.0, "actuators": {"mode": "allocated"}, "faults": [fault]},
+    )
+    with pytest.raises(ConfigError, match="f_max") as exc:
+        run_scenario(spec)
+    assert _key(exc) == "faults[0].thrust"
+    ev = {"kind": "thruster_fault", "time": 0.5, "thruster": TH, "fault": "bias"}
+    mis = parse_mission(_mission_data({**ev, "thrust": -1.01 * f_max}))
+    n = len(mis.spec.events) - 1
+    with pytest.raises(ConfigError, match="f_max") as exc:
+        simulate(
+            rexrov,
+            mis,
+            None,
+            thrust=THRUST,
+            duration=1.0,
+            integrator=RK4(dt=0.005),
+            actuators=ActuatorSetup.build(rexrov),
+        )
+    assert _key(exc) == f"events[{n}].thrust"
