@@ -134,9 +134,10 @@ def _static_actuators(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray
     flags, sig, tau_t = ctx.flags, ctx.signals, ctx.tau_t
     b, b_pinv, f_max, pos, dirs, k1, k2, n_max = ctx.actuators
     s = 0.0
+    w0 = np.zeros(6)  # no known thruster offsets: nothing subtracted
     for _ in range(n):
         sig[loop.SIG_TAU_CMD] += 1e-12
-        loop._allocation(flags[loop.F_SATURATION], b, b_pinv, f_max, sig)
+        loop._allocation(flags[loop.F_SATURATION], b, b_pinv, f_max, False, f_max, False, w0, sig)
         loop._static_thrusters(flags[loop.F_INFLOW] == 1, x[6:12], pos, dirs, k1, k2, n_max, sig)
         loop._thrust_wrench(flags[loop.F_ACTUATOR], b, sig, tau_t)
         s += tau_t[0]
@@ -146,7 +147,7 @@ def _static_actuators(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray
 @njit
 def _chains(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
     x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
-    sig, (ch, y) = ctx.signals, ctx.chain
+    sig, ch, y = ctx.signals, ctx.chain.arrays, ctx.chain.y
     n_thr = y.shape[1]
     c0 = ctx.flags[loop.F_CHAIN]
     f_id = sig[loop.SIG_F + loop.B_F_IDEAL * n_thr : loop.SIG_F + (loop.B_F_IDEAL + 1) * n_thr]
