@@ -29,6 +29,7 @@ from auvtrack.sim.engine import InitialState, simulate
 from auvtrack.sim.integrators import RK4
 from auvtrack.sim.result import load_result
 from tests.sim._cf import assert_same_channels, cf_check, pinned_table
+from tests.sim._open_loop import open_loop
 
 THRUST = (600.0, 100.0, 300.0, 0.0, 40.0, 20.0)  # inside the limits, also with one off
 T_FAULT = 0.3
@@ -42,20 +43,7 @@ def rexrov() -> Any:
 
 
 def _run(veh: Any, thrust: Any = THRUST, faults: Any = (), **act: Any) -> Any:
-    r = simulate(
-        veh,
-        None,
-        None,
-        thrust=thrust,
-        duration=1.0,
-        integrator=RK4(dt=0.005),
-        log_interval=0.05,
-        initial_state=InitialState(eta=(0, 0, 10, 0, 0, 0)),
-        actuators=ActuatorSetup.build(veh, **act),
-        faults=faults,
-    )
-    assert r.ok, r.message
-    return r
+    return open_loop(veh, thrust, faults, **act)
 
 
 def _off(t: float = T_FAULT) -> list[ThrusterFault]:

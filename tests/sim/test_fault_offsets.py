@@ -27,8 +27,9 @@ from auvtrack.experiments.scenario import ScenarioSpec
 from auvtrack.guidance.mission import parse_mission, shipped_missions
 from auvtrack.io.config import read_toml, validate
 from auvtrack.sim.actuation import ActuatorSetup
-from auvtrack.sim.engine import InitialState, simulate
+from auvtrack.sim.engine import simulate
 from auvtrack.sim.integrators import RK4
+from tests.sim._open_loop import open_loop
 
 THRUST = (600.0, 100.0, 300.0, 0.0, 40.0, 20.0)  # inside the limits, also with one lost
 T_FAULT = 0.3
@@ -44,20 +45,7 @@ def rexrov() -> Any:
 
 
 def _run(veh: Any, thrust: Any = THRUST, faults: Any = (), **act: Any) -> Any:
-    r = simulate(
-        veh,
-        None,
-        None,
-        thrust=thrust,
-        duration=1.0,
-        integrator=RK4(dt=0.005),
-        log_interval=0.05,
-        initial_state=InitialState(eta=(0, 0, 10, 0, 0, 0)),
-        actuators=ActuatorSetup.build(veh, **act),
-        faults=faults,
-    )
-    assert r.ok, r.message
-    return r
+    return open_loop(veh, thrust, faults, **act)
 
 
 @pytest.fixture(scope="module")
