@@ -328,3 +328,40 @@ def test_a_thrust_beyond_the_limit_in_a_scenario_or_a_mission_event(rexrov: Any)
             actuators=ActuatorSetup.build(rexrov),
         )
     assert _key(exc) == f"events[{n}].thrust"
+
+
+def test_the_attainable_set_of_a_stuck_thruster_is_shifted_by_its_wrench(rexrov: Any) -> None:
+    """With thruster j stuck at c the delivered wrench is B diag(k) f + B c_j e_j: the
+    healthy thrusters' x-maximising vertex v plus that wrench lies beyond every x the
+    healthy thrusters reach (so it is outside {B diag(k) f}), yet it is delivered exactly
+    (f the vertex, thruster j at c): the report judges tau - B c, not tau, and shifts the
+    per-axis extremes by B c. Without the offsets (the premise removed) the same command
+    reads as outside."""
+    from auvtrack.sim.attainable import attainable_report
+
+    b = _b(rexrov)
+    f_max = np.asarray(ActuatorSetup.build(rexrov).f_max, dtype=float)
+    j = int(np.argmax(np.abs(b[0])))  # the thruster with the largest surge component
+    k = np.ones(b.shape[1])
+    k[j] = 0.0
+    c = np.zeros(b.shape[1])
+    c[j] = 0.5 * f_max[j] * np.sign(b[0, j])
+    f0 = k * f_max * np.sign(b[0])  # the healthy box's vertex of largest surge force
+    tau = b @ (k * f0) + b @ c
+    times = np.array([0.5])
+    gain = np.vstack([np.ones(b.shape[1]), k])
+    offset = np.vstack([np.zeros(b.shape[1]), c])
+    t_log = np.linspace(0.0, 1.0, 5)
+    cmd = np.tile(tau, (t_log.size, 1))
+    shifted = attainable_report(b, f_max, times, gain, t_log, cmd, offset)
+    plain = attainable_report(b, f_max, times, gain, t_log, cmd)
+    assert shifted["outside"] == []
+    assert plain["outside"] == [[0.5, 0.5]]
+    seg, seg0 = shifted["segments"][0], plain["segments"][0]
+    assert seg["offset"] == c.tolist() and seg0["offset"] == [0.0] * b.shape[1]
+    np.testing.assert_allclose(
+        np.subtract(seg["max_wrench"], seg0["max_wrench"]), b @ c, rtol=0, atol=1e-9
+    )
+    np.testing.assert_allclose(
+        np.subtract(seg["min_wrench"], seg0["min_wrench"]), b @ c, rtol=0, atol=1e-9
+    )

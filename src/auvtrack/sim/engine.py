@@ -538,6 +538,7 @@ def run_loop(
                 ctx.faults.gain,
                 t_log,
                 np.asarray(channels["tau_cmd_b"].data),
+                ctx.faults.offset,
             )
         if ctx.alloc.constrained:
             c = ctx.alloc.counts
