@@ -275,7 +275,8 @@ class AllocationWork(NamedTuple):
     B^+ exactly); ``offset`` (m + 1, n) [N] the known offsets c_hat of ``stuck`` and
     ``bias`` faults and ``offset_w`` (m + 1, 6) their wrench B c_hat, which the allocation
     subtracts from the commanded wrench before it allocates (f = B_hat^+ (tau - B c_hat));
-    a segment whose offset wrench is zero allocates tau itself (no arithmetic).
+    ``shift`` (m + 1,) int: 1 on a segment whose offset wrench is not zero (derived from
+    ``offset_w`` once, at build); a segment without allocates tau itself (no arithmetic).
 
     The constrained allocation's (empty, and ``solver`` 0, for the pseudo-inverse):
     ``lo``, ``hi`` (m + 1, n): the bounds on each segment ([-f_max, f_max], [0, 0] for a
@@ -293,6 +294,7 @@ class AllocationWork(NamedTuple):
     b_pinv: np.ndarray
     offset: np.ndarray
     offset_w: np.ndarray
+    shift: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
     wrench_w: np.ndarray
@@ -330,13 +332,15 @@ def pinv_allocation_work(
     """The record of the (weighted) pseudo-inverse on these known layouts (no ``offset``:
     none known, zeros): the constrained allocator's arrays empty and no solver."""
     m1 = gain.shape[0]
+    w = np.zeros((m1, 6)) if offset_w is None else np.ascontiguousarray(offset_w)
     return AllocationWork(
         times=times,
         gain=gain,
         b=b,
         b_pinv=b_pinv,
         offset=np.zeros_like(gain) if offset is None else np.ascontiguousarray(offset),
-        offset_w=np.zeros((m1, 6)) if offset_w is None else np.ascontiguousarray(offset_w),
+        offset_w=w,
+        shift=np.ascontiguousarray(np.any(w != 0.0, axis=1), dtype=np.int64),
         lo=np.zeros((m1, 0)),
         hi=np.zeros((m1, 0)),
         wrench_w=np.zeros(0),
@@ -926,9 +930,7 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
         if a_times.shape[0] > 0:
             j = _segment(side, a_times)
             b_k, b_kp = al.b[j], al.b_pinv[j]
-            for a in range(6):
-                if al.offset_w[j, a] != 0.0:
-                    shift = True
+            shift = al.shift[j] != 0
         if constrained and not direct:
             _constrained(j, al, shift, sig)
         else:
