@@ -112,7 +112,7 @@ def _reference(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> fl
 @njit
 def _speed_gradient(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> float:
     x, ctx, out = borrow((x, ctx, out))  # as in the loop: no reference counts
-    kp, kv, gamma, adapt, sigma = ctx.gains
+    kp, kv, gamma, adapt, sigma, nu_e, radius, robust, centre = ctx.gains
     eta_r, vc_b = ctx.ctrl.ref, ctx.ctrl.vc_b
     tau = ctx.signals[loop.SIG_TAU_CMD : loop.SIG_TAU_CMD + 6]
     nc = ctx.flags[loop.F_N_CTRL]
@@ -121,8 +121,8 @@ def _speed_gradient(n: int, t: float, x: np.ndarray, ctx: Any, out: np.ndarray) 
     for _ in range(n):
         x[6] += 1e-15  # a new state each call
         sg.speed_gradient_ws(
-            x[0:6], x[6:12], eta_r, u, kp, kv, gamma, ctx.gamma_diag, adapt, sigma, vc_b,
-            ctx.vec_ws, ctx.mat_ws, tau, u_dot,
+            x[0:6], x[6:12], eta_r, u, kp, kv, gamma, ctx.gamma_diag, adapt, sigma, nu_e,
+            radius, robust, centre, vc_b, ctx.vec_ws, ctx.mat_ws, tau, u_dot,
         )  # fmt: skip
         s += tau[0]
     return s

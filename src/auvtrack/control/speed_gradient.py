@@ -10,6 +10,11 @@ Control (11):     tau_t = sum_k U_k phi_k - K_v v~ - J^T eta~ with the 17 regres
                   from the measured eta, v and the reference (no measured acceleration).
 Adaptation (12):  U_k' = -Gamma_k (v~ phi_k^T + sigma_k U_k), sigma_k = 0 (the paper) unless
                   leakage is asked for; groups can be frozen (adaptation off).
+Robust adaptation (options, all off by default; docs/controller.md, "Robust adaptation"):
+                  U_k' = Proj_k( -s(||v~||) Gamma_k (v~ phi_k^T + (sigma_k + nu_k ||v~||) U_k) )
+                  with e-modification nu_k (Narendra & Annaswamy 1987), the smoothed dead zone
+                  s (0 for ||v~|| <= d0, 1 for ||v~|| >= 2 d0, C1 between) and the smooth
+                  projection Proj_k onto ||U_k - U_k(0)||_F <= M_k (:func:`_project`).
 
 The ideal matrices of the Lyapunov analysis (derivation note; the paper's (16)-(22) with
 its sign and factor errors corrected): U_i* = C_i, U_7* = D_l, U_{7+i}* = D_qi,
@@ -110,6 +115,16 @@ class SpeedGradientGains(Frozen):
         Adaptation on/off per group (off: U_k stays at its initial value).
     leakage : list of 17 float
         sigma-modification sigma_k >= 0 (0: the paper's law).
+    e_modification : list of 17 float
+        e-modification nu_k >= 0: U_k' gains -Gamma_k nu_k ||v~|| U_k (Narendra & Annaswamy
+        1987) [units of sigma_k per m/s; ||v~|| is the Euclidean norm of the 6 entries of
+        v~, m/s and rad/s together]; 0: off (the paper's law).
+    dead_zone : float
+        d0 >= 0 [m/s and rad/s, the Euclidean norm of v~]: adaptation stops (U' = 0) while
+        ||v~|| <= d0, runs at the full rate from ||v~|| >= 2 d0, a C1 ramp between; 0: off.
+    projection_radius : list of 17 float, or None
+        M_k > 0: U_k is kept in the Frobenius ball ||U_k - U_k(0)||_F <= M_k (smooth
+        projection, :func:`_project`); None: no projection (the paper's law).
     """
 
     K_p: Mat
@@ -119,6 +134,11 @@ class SpeedGradientGains(Frozen):
     leakage: list[float] = Field(
         default_factory=lambda: [0.0] * N_U, min_length=N_U, max_length=N_U
     )
+    e_modification: list[float] = Field(
+        default_factory=lambda: [0.0] * N_U, min_length=N_U, max_length=N_U
+    )
+    dead_zone: float = 0.0
+    projection_radius: list[float] | None = Field(default=None, min_length=N_U, max_length=N_U)
 
     @field_validator("K_p", "K_v")
     @classmethod
@@ -139,6 +159,51 @@ class SpeedGradientGains(Frozen):
         if any(not (s >= 0.0 and math.isfinite(s)) for s in v):
             raise ValueError("every leakage sigma_k must be a finite number >= 0")
         return v
+
+    @field_validator("e_modification")
+    @classmethod
+    def _emod(cls, v: list[float]) -> list[float]:
+        if any(not (s >= 0.0 and math.isfinite(s)) for s in v):
+            raise ValueError("every e_modification nu_k must be a finite number >= 0")
+        return v
+
+    @field_validator("dead_zone")
+    @classmethod
+    def _dead_zone(cls, v: float) -> float:
+        if not (v >= 0.0 and math.isfinite(v)):
+            raise ValueError("dead_zone d0 must be a finite number >= 0 [m/s, rad/s] (0: off)")
+        return v
+
+    @field_validator("projection_radius")
+    @classmethod
+    def _radius(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None and any(not (m > 0.0 and math.isfinite(m)) for m in v):
+            raise ValueError(
+                "every projection_radius M_k must be a finite number > 0 (leave the key out "
+                "for no projection)"
+            )
+        return v
+
+    @property
+    def robust(self) -> bool:
+        """True when any robust modification other than leakage is on."""
+        return bool(any(self.e_modification) or self.dead_zone > 0.0) or (
+            self.projection_radius is not None
+        )
+
+    def robust_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(nu (17,) e-modification, [d0] (1,) dead zone, M (17,) projection radii, inf
+        where there is no projection): the arrays of the fields after ``leakage``."""
+        radius = (
+            np.full(N_U, math.inf)
+            if self.projection_radius is None
+            else np.asarray(self.projection_radius, dtype=float)
+        )
+        return (
+            np.asarray(self.e_modification, dtype=float),
+            np.array([float(self.dead_zone)]),
+            radius,
+        )
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(K_p (6,6), K_v (6,6), Gamma (17,6,6), adapt (17,) as 0/1, sigma (17,))."""
@@ -309,6 +374,148 @@ def regressors(
     _regressors(v, k, d, v_err, phi)
 
 
+#: Entries of the ``robust`` array of :func:`speed_gradient_ws` (:func:`robust_context`).
+R_DEAD_ZONE, R_E_MOD, R_PROJECTION = range(3)
+N_ROBUST = 3
+#: The smooth projection's layer: it starts at ||U_k - U_k(0)||_F = PROJECTION_INNER M_k and
+#: is complete (U_k' tangent to the ball) at M_k (:func:`_project`).
+PROJECTION_INNER = 0.95
+#: The cap on the projection's factor chi outside the ball (:func:`_project`).
+PROJECTION_CHI_MAX = 2.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def dead_zone_scale(v_norm: float, d0: float) -> float:
+    """The smoothed dead zone's factor on U': 0 for ||v~|| <= d0, 1 for ||v~|| >= 2 d0,
+    the C1 ramp 3 x^2 - 2 x^3 of x = (||v~|| - d0) / d0 between."""
+    x = (v_norm - d0) / d0
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    return x * x * (3.0 - 2.0 * x)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _project(
+    u: np.ndarray,
+    u_dot: np.ndarray,
+    base: int,
+    gam: np.ndarray,
+    diag: bool,
+    radius: float,
+    centre: np.ndarray,
+) -> None:
+    """The smooth projection of U_k' (block ``base`` of ``u_dot``) onto the ball
+    ||W||_F <= M, W = U_k - U_k(0) (Ioannou & Sun 1996, the projection operator of their
+    ch. 4 and 8, with the boundary layer of Pomet & Praly 1992): with Y the unprojected
+    U_k' and r = ||W||_F,
+
+        U_k' = Y - chi(r) (<W, Y>_F / <W, Gamma_k W>_F) Gamma_k W   when r > r0, <W, Y> > 0,
+        U_k' = Y                                                     otherwise,
+
+    chi = (r^2 - r0^2) / (M^2 - r0^2), r0 = PROJECTION_INNER M, capped at PROJECTION_CHI_MAX.
+    At r = M (chi = 1) the update is tangent to the sphere (<W, U_k'> = 0), so the ball is
+    invariant; chi is not clipped at 1 beyond it, so a state that a numerical step put
+    outside is pulled back (<W, U_k'> = (1 - chi) <W, Y> < 0 there) instead of kept there,
+    at most as fast as Y pushes out (the cap: a stiffer pull-back made RK4 unstable where
+    its step did not resolve the adaptation). The correction adds
+    -chi <W, Y> <U_k - U_k*, W> / <W, Gamma_k W> <= 0 to V' when U_k* lies in the inner ball
+    (docs/controller.md, "Robust adaptation")."""
+    r2 = 0.0
+    wy = 0.0
+    for m in range(36):
+        w = u[base + m] - centre[base + m]
+        r2 += w * w
+        wy += w * u_dot[base + m]
+    m2 = radius * radius
+    r02 = PROJECTION_INNER * PROJECTION_INNER * m2
+    if r2 <= r02 or wy <= 0.0:
+        return
+    chi = (r2 - r02) / (m2 - r02)
+    if chi > PROJECTION_CHI_MAX:
+        chi = PROJECTION_CHI_MAX
+    wgw = 0.0
+    for i in range(6):
+        for j in range(6):
+            gw = 0.0
+            if diag:
+                gw = gam[i, i] * (u[base + 6 * i + j] - centre[base + 6 * i + j])
+            else:
+                for k in range(6):
+                    gw += gam[i, k] * (u[base + 6 * k + j] - centre[base + 6 * k + j])
+            wgw += (u[base + 6 * i + j] - centre[base + 6 * i + j]) * gw
+    c = chi * wy / wgw
+    for i in range(6):
+        for j in range(6):
+            gw = 0.0
+            if diag:
+                gw = gam[i, i] * (u[base + 6 * i + j] - centre[base + 6 * i + j])
+            else:
+                for k in range(6):
+                    gw += gam[i, k] * (u[base + 6 * k + j] - centre[base + 6 * k + j])
+            u_dot[base + 6 * i + j] -= c * gw
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _robust_group(
+    u: np.ndarray,
+    u_dot: np.ndarray,
+    base: int,
+    gam: np.ndarray,
+    diag: bool,
+    s_dz: float,
+    radius: float,
+    centre: np.ndarray,
+) -> None:
+    """The dead zone's factor on U_k' (1.0: none), then the projection (M_k inf: none)."""
+    if s_dz != 1.0:
+        for m in range(36):
+            u_dot[base + m] *= s_dz
+    if radius < math.inf:
+        _project(u, u_dot, base, gam, diag, radius, centre)
+
+
+@njit(cache=True, error_model="numpy")
+def project_matrices(u: np.ndarray, radius: np.ndarray, centre: np.ndarray) -> None:
+    """Each U_k (17 x 36 in ``u``) outside its ball ||U_k - U_k(0)||_F <= M_k put back on the
+    sphere along W = U_k - U_k(0) (the Frobenius-orthogonal projection onto the ball, in
+    place): the discrete step of a sampled law, U_k+1 = P(U_k + T U_k'), whose rate alone
+    cannot hold the bound over a step. Non-expansive: ||P(U) - U*||_F <= ||U - U*||_F for
+    U* in the ball (with Gamma_k = gamma_k I also in V's Gamma_k^-1 metric)."""
+    for g in range(radius.shape[0]):
+        m = radius[g]
+        if not m < math.inf:
+            continue
+        base = 36 * g
+        r2 = 0.0
+        for i in range(36):
+            w = u[base + i] - centre[base + i]
+            r2 += w * w
+        if r2 > m * m:
+            f = m / math.sqrt(r2)
+            for i in range(36):
+                u[base + i] = centre[base + i] + f * (u[base + i] - centre[base + i])
+
+
+def robust_context(
+    gains: SpeedGradientGains, u0: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The robust arrays of :func:`speed_gradient_ws`: nu (17,), M (17,) (inf: none),
+    [d0, e-modification on, projection on] (3,), and the projection centre U(0) (17 * 36,)
+    (zeros when ``u0`` is None)."""
+    nu, dz, radius = gains.robust_arrays()
+    flags = np.array(
+        [
+            float(dz[0]),
+            1.0 if np.any(nu != 0.0) else 0.0,
+            1.0 if np.any(np.isfinite(radius)) else 0.0,
+        ]
+    )
+    centre = np.zeros(36 * N_U) if u0 is None else np.asarray(u0, dtype=float).ravel().copy()
+    return nu, radius, flags, np.ascontiguousarray(centre)
+
+
 @njit(cache=True, error_model="numpy")
 def speed_gradient_ws(
     eta: np.ndarray,
@@ -321,13 +528,18 @@ def speed_gradient_ws(
     gamma_diag: np.ndarray,
     adapt: np.ndarray,
     sigma: np.ndarray,
+    nu_e: np.ndarray,
+    radius: np.ndarray,
+    robust: np.ndarray,
+    centre: np.ndarray,
     vc_b: np.ndarray,
     vec: np.ndarray,
     mat: np.ndarray,
     tau: np.ndarray,
     u_dot: np.ndarray,
 ) -> None:
-    """:func:`speed_gradient` without allocation, with a fast path for diagonal Gamma_k.
+    """:func:`speed_gradient_robust` without allocation, with a fast path for diagonal
+    Gamma_k.
 
     Parameters
     ----------
@@ -340,7 +552,8 @@ def speed_gradient_ws(
     vec, mat : (N_VEC_WS, 6), (N_MAT_WS, 6, 6)
         Workspaces (:func:`workspaces`); on return they hold eta~, v_virt, v~, d and the
         regressors (rows ``WS_*``), J, J^-1 and J' (``WS_J``, ``WS_JINV``, ``WS_JDOT``).
-    Other parameters as :func:`speed_gradient`.
+    Other parameters as :func:`speed_gradient_robust`; with the robust modifications off
+    (``robust`` all zeros, ``radius`` inf) the arithmetic is the paper's law's, bit for bit.
     """
     e_eta, v_err, d = vec[WS_E_ETA], vec[WS_V_ERR], vec[WS_D]
     jm = mat[WS_J]
@@ -368,9 +581,24 @@ def speed_gradient_ws(
         for j in range(6):
             s -= kv[i, j] * v_err[j] + jm[j, i] * e_eta[j]
         tau[i] = s
+    # the robust modifications (all off: none of this arithmetic, the paper's bits)
+    d0 = robust[R_DEAD_ZONE]
+    emod = robust[R_E_MOD] != 0.0
+    proj = robust[R_PROJECTION] != 0.0
+    v_norm = 0.0
+    s_dz = 1.0
+    if emod or d0 > 0.0:
+        q = 0.0
+        for i in range(6):
+            q += v_err[i] * v_err[i]
+        v_norm = math.sqrt(q)
+        if d0 > 0.0:
+            s_dz = dead_zone_scale(v_norm, d0)
     for g in range(N_U):
         base = 36 * g
         sg = sigma[g]
+        if emod and nu_e[g] != 0.0:
+            sg = sg + nu_e[g] * v_norm
         if adapt[g] != 0.0 and gamma_diag[g] != 0.0:
             # U_k phi_k and U_k' = -Gamma_k (v~ phi_k^T + sigma_k U_k)  (12) in one pass
             for i in range(6):
@@ -383,6 +611,8 @@ def speed_gradient_ws(
                     s += um * phi[g, j]
                     u_dot[m] = -(gi * (ei * phi[g, j] + sg * um))
                 tau[i] += s
+            if d0 > 0.0 or (proj and radius[g] < math.inf):
+                _robust_group(u, u_dot, base, gamma[g], True, s_dz, radius[g], centre)
             continue
         for i in range(6):
             s = 0.0
@@ -403,6 +633,72 @@ def speed_gradient_ws(
                 for m in range(6):
                     s += gamma[g, i, m] * grad[m, j]
                 u_dot[base + 6 * i + j] = -s
+        if d0 > 0.0 or (proj and radius[g] < math.inf):
+            _robust_group(u, u_dot, base, gamma[g], False, s_dz, radius[g], centre)
+
+
+@njit(cache=True, error_model="numpy")
+def speed_gradient_robust(
+    eta: np.ndarray,
+    v: np.ndarray,
+    ref: np.ndarray,
+    u: np.ndarray,
+    kp: np.ndarray,
+    kv: np.ndarray,
+    gamma: np.ndarray,
+    adapt: np.ndarray,
+    sigma: np.ndarray,
+    nu_e: np.ndarray,
+    radius: np.ndarray,
+    robust: np.ndarray,
+    centre: np.ndarray,
+    vc_b: np.ndarray,
+    tau: np.ndarray,
+    u_dot: np.ndarray,
+) -> None:
+    """tau_t (eq. (11)) and U' (eq. (12) with the robust modifications) at one instant.
+
+    Parameters
+    ----------
+    nu_e, radius : (17,)
+        e-modification nu_k and projection radii M_k (inf: no projection of U_k).
+    robust : (3,)
+        [d0 (dead zone, 0: off), e-modification on (1.0/0.0), projection on (1.0/0.0)]
+        (:func:`robust_context`).
+    centre : (17 * 36,)
+        U(0), the centre of the projection balls.
+    Other parameters as :func:`speed_gradient`.
+    """
+    n_u = gamma.shape[0]
+    gamma_diag = np.ones(n_u)
+    for g in range(n_u):
+        for i in range(6):
+            for j in range(6):
+                if i != j and gamma[g, i, j] != 0.0:
+                    gamma_diag[g] = 0.0
+    vec = np.empty((N_VEC_WS, 6))
+    mat = np.empty((N_MAT_WS, 6, 6))
+    speed_gradient_ws(
+        eta,
+        v,
+        ref,
+        u,
+        kp,
+        kv,
+        gamma,
+        gamma_diag,
+        adapt,
+        sigma,
+        nu_e,
+        radius,
+        robust,
+        centre,
+        vc_b,
+        vec,
+        mat,
+        tau,
+        u_dot,
+    )
 
 
 @njit(cache=True, error_model="numpy")
@@ -433,16 +729,23 @@ def speed_gradient(
         Receives U'.
     """
     n_u = gamma.shape[0]
-    gamma_diag = np.ones(n_u)
-    for g in range(n_u):
-        for i in range(6):
-            for j in range(6):
-                if i != j and gamma[g, i, j] != 0.0:
-                    gamma_diag[g] = 0.0
-    vec = np.empty((N_VEC_WS, 6))
-    mat = np.empty((N_MAT_WS, 6, 6))
-    speed_gradient_ws(
-        eta, v, ref, u, kp, kv, gamma, gamma_diag, adapt, sigma, vc_b, vec, mat, tau, u_dot
+    speed_gradient_robust(
+        eta,
+        v,
+        ref,
+        u,
+        kp,
+        kv,
+        gamma,
+        adapt,
+        sigma,
+        np.zeros(n_u),
+        np.full(n_u, np.inf),
+        np.zeros(N_ROBUST),
+        np.zeros(36 * n_u),
+        vc_b,
+        tau,
+        u_dot,
     )
 
 
@@ -533,7 +836,7 @@ class SpeedGradient(LoopLaw):
 
     def context_fields(self) -> dict[str, Any]:
         return {
-            "gains": self.gains.arrays(),
+            "gains": self.gains.arrays() + robust_context(self.gains, self.u0),
             "known_current": self.known_current,
             "known_cable": self.known_cable,
         }

@@ -39,6 +39,9 @@ vc_n
 limits             [cos of the pitch limit]
 reference          reference segment table (breaks, coef, sinp) (guidance.reference)
 gains              speed-gradient gains (K_p, K_v, Gamma (17, 6, 6), adapt (17,), sigma (17,))
+                   and the robust modifications (e-modification nu (17,), projection radii
+                   (17,), [dead zone, e-mod on, projection on] (3,), projection centre
+                   U(0) (612,): :func:`auvtrack.control.speed_gradient.robust_context`)
 ctrl               :class:`ControllerWork`: reference derivatives (4, 6), known current v_c
                    (6,), and the (t, side) at which p, tau_c, vc_n and the reference were
                    last evaluated (2,) (nan: not yet)
@@ -472,6 +475,14 @@ def make_context(
             np.zeros(17),
             np.zeros(17),
         )
+    if len(gains) == 5:  # the robust modifications off
+        gains = (
+            *gains,
+            np.zeros(17),
+            np.full(17, math.inf),
+            np.zeros(sg.N_ROBUST),
+            np.zeros(17 * 36),
+        )
     if pid_gains is None:
         pid_gains = (
             np.zeros((6, 6)),
@@ -842,7 +853,7 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
     cgrid, cvals = ctx.current_grid, ctx.current_values
     ws_p, tau_t, tau_c, vc_n = ctx.p, ctx.tau_t, ctx.tau_c, ctx.vc_n
     br, coef, sinp = ctx.reference
-    kp, kv, gamma, adapt, sigma = ctx.gains
+    kp, kv, gamma, adapt, sigma, nu_e, radius, robust, centre = ctx.gains
     eta_r, vc_b, t_key, f_cmd = ctx.ctrl.ref, ctx.ctrl.vc_b, ctx.ctrl.t_key, ctx.ctrl.f_cmd
     direct = flags[F_THRUST_CMD] == 1
     act = ctx.actuators
@@ -893,6 +904,10 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
                 gamma_diag,
                 adapt,
                 sigma,
+                nu_e,
+                radius,
+                robust,
+                centre,
                 vc_b,
                 vec,
                 mat,

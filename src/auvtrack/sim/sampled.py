@@ -50,6 +50,7 @@ from auvtrack.control.base import (
     Sampled,
     user_traceback,
 )
+from auvtrack.control.speed_gradient import R_PROJECTION, project_matrices
 from auvtrack.errors import ConfigError
 from auvtrack.sim.integrators import OK, rk4_run
 from auvtrack.sim.loop import (
@@ -96,12 +97,16 @@ def law_sample(
     U_{k-1} + T U'_{k-1} (zero before the first), then the law is evaluated at (t_k, x) with
     U_k: its command into ``meas`` (after the thruster blocks) and its state derivative kept
     there for the next sample. The loop's ``sampled`` flag is cleared for that evaluation
-    only."""
+    only. With the speed-gradient law's projection on, U_k is put back into its balls after
+    the step (:func:`auvtrack.control.speed_gradient.project_matrices`)."""
     flags = ctx.flags
     nc = flags[F_N_CTRL]
     base = meas.shape[0] - 6 - nc
     for i in range(nc):
         x[U_OFFSET + i] += period * meas[base + 6 + i]
+    robust = ctx.gains
+    if robust[7][R_PROJECTION] != 0.0:
+        project_matrices(x[U_OFFSET : U_OFFSET + nc], robust[6], robust[8])
     flags[F_SAMPLED] = 0
     control_signals(t, t, x, ctx, scratch)
     flags[F_SAMPLED] = 1
