@@ -12,6 +12,8 @@ taken from the plant, ||U_k - U_k*||_F per group, and every term of the identity
          + v~^T (tau_t - tau_cmd)                                          actuators
          + sum_{k frozen} v~^T (U_k - U_k*) phi_k                          frozen groups
          - sum_{k adapted} sigma_k <U_k - U_k*, U_k>_F                     leakage
+           (with the robust modifications: sum_{k adapted} [v~^T (U_k - U_k*) phi_k
+            + tr((U_k - U_k*)^T Gamma_k^-1 U_k')], U_k' the modified law's)
          - sum_k tr((U_k - U_k*)^T Gamma_k^-1 U_k*')                       time variation
 
 which holds between parameter jumps (derivation note, "Lyapunov function (14)-(15)"; the
@@ -35,6 +37,8 @@ from auvtrack.control.speed_gradient import (
     VDOT_TERMS,
     ideal_matrices_into,
     regressors,
+    robust_context,
+    speed_gradient_robust,
     tracking_errors,
 )
 from auvtrack.dynamics import model as mdl
@@ -313,9 +317,14 @@ def _speed_gradient_monitor(
     ref_tab: Any,
     kp: np.ndarray,
     kv: np.ndarray,
+    gam: np.ndarray,
     gam_inv: np.ndarray,
     adapt: np.ndarray,
     sigma: np.ndarray,
+    nu_e: np.ndarray,
+    radius: np.ndarray,
+    robust: np.ndarray,
+    centre: np.ndarray,
     known_current: bool,
     vc_n: np.ndarray,
     tau_c: np.ndarray,
@@ -329,6 +338,7 @@ def _speed_gradient_monitor(
     out_q: np.ndarray,
     out_v: np.ndarray,
     out_u_err: np.ndarray,
+    out_u_norm: np.ndarray,
     out_terms: np.ndarray,
     out_mismatch: np.ndarray,
 ) -> None:
@@ -336,7 +346,13 @@ def _speed_gradient_monitor(
     errors (9)-(10), the regressors, U_k* and U_k*' from the packed parameters and their
     rates, Q (8), V (14), ||U_k - U_k*||, the model mismatch and the terms of the V'
     identity (docs/controller.md). tests/sim/test_monitors.py holds the same computation
-    in numpy, point by point, as its reference."""
+    in numpy, point by point, as its reference. With a robust modification on (``robust``
+    not all zero) the leakage term is the general remainder of the adaptation,
+    sum_{k adapted} [v~^T (U_k - U_k*) phi_k + tr((U_k - U_k*)^T Gamma_k^-1 U_k')], with
+    U' of the modified law at the point (it is -sigma_k <U_k - U_k*, U_k> without them)."""
+    modified = robust[0] != 0.0 or robust[1] != 0.0 or robust[2] != 0.0
+    tau_m = np.empty(6)
+    u_rate = np.empty(N_U * 36)
     n_p = sched[0].shape[0]
     p = np.empty(n_p)
     p_dot = np.empty(n_p)
@@ -386,6 +402,25 @@ def _speed_gradient_monitor(
         )
         ideal_matrices_into(p, p[mdl.P_G], u_star, p_dot)
         ideal_matrices_into(p_dot, p[mdl.P_G], u_dot, p_ddot)
+        if modified and not sampled:
+            speed_gradient_robust(
+                eta,
+                nu,
+                ref,
+                x[12 : 12 + 36 * N_U],
+                kp,
+                kv,
+                gam,
+                adapt,
+                sigma,
+                nu_e,
+                radius,
+                robust,
+                centre,
+                vc_known,
+                tau_m,
+                u_rate,
+            )
         m = u_star[15]
         q = 0.0
         for a in range(6):
@@ -404,11 +439,15 @@ def _speed_gradient_monitor(
             out_mismatch[i, a] = 0.0
         for g in range(N_U):
             norm2 = 0.0
+            unorm2 = 0.0
             for a in range(6):
                 for b in range(6):
-                    du[g, a, b] = x[12 + 36 * g + 6 * a + b] - u_star[g, a, b]
+                    ug = x[12 + 36 * g + 6 * a + b]
+                    du[g, a, b] = ug - u_star[g, a, b]
                     norm2 += du[g, a, b] * du[g, a, b]
+                    unorm2 += ug * ug
             out_u_err[i, g] = math.sqrt(norm2)
+            out_u_norm[i, g] = math.sqrt(unorm2)
             # tr(du^T Gamma^-1 du) and tr(du^T Gamma^-1 U*')
             for a in range(6):
                 for b in range(6):
@@ -437,6 +476,13 @@ def _speed_gradient_monitor(
             if adapt[g] == 0.0 or sampled:
                 # U_k' = 0 here (frozen; or constant between the samples of a sampled law)
                 t_frozen += dphi_dot_ve
+            elif modified:
+                s = dphi_dot_ve
+                for a in range(6):
+                    for c in range(6):
+                        for b in range(6):
+                            s += du[g, a, b] * gam_inv[g, a, c] * u_rate[36 * g + 6 * c + b]
+                t_leak += s
             else:
                 s = 0.0
                 for a in range(6):
@@ -494,13 +540,27 @@ def speed_gradient_channels(
     with ``u_every`` > 1 their channel carries its own instants. ``gains``: the arrays of
     ``controller.gains`` when the caller has them (they are validated when built)."""
     n = t_log.shape[0]
-    kp, kv, gam, adapt, sigma = controller.gains.arrays() if gains is None else gains
+    if gains is None:
+        gains = controller.gains.arrays() + robust_context(
+            controller.gains, getattr(controller, "u0", None)
+        )
+    kp, kv, gam, adapt, sigma = gains[:5]
+    if len(gains) > 5:
+        nu_e, radius, robust, centre = gains[5:9]
+    else:  # the robust modifications off
+        nu_e, radius, robust, centre = (
+            np.zeros(N_U),
+            np.full(N_U, math.inf),
+            np.zeros(3),
+            np.zeros(36 * N_U),
+        )
     eta_r = np.empty((n, 6))
     e_eta = np.empty((n, 6))
     v_err = np.empty((n, 6))
     q = np.empty(n)
     v_lyap = np.empty(n)
     u_err = np.empty((n, N_U))
+    u_norm = np.empty((n, N_U))
     terms = np.empty((n, len(VDOT_TERMS)))
     mismatch = np.empty((n, 6))
     _speed_gradient_monitor(
@@ -510,9 +570,14 @@ def speed_gradient_channels(
         reference.arrays,
         np.ascontiguousarray(kp),
         np.ascontiguousarray(kv),
+        np.ascontiguousarray(gam, dtype=float),
         np.ascontiguousarray(np.linalg.inv(gam)),
         np.ascontiguousarray(adapt, dtype=float),
         np.ascontiguousarray(sigma, dtype=float),
+        np.ascontiguousarray(nu_e, dtype=float),
+        np.ascontiguousarray(radius, dtype=float),
+        np.ascontiguousarray(robust, dtype=float),
+        np.ascontiguousarray(centre, dtype=float),
         bool(controller.known_current),
         np.ascontiguousarray(sig["vc_n"]),
         np.ascontiguousarray(sig["tau_c"]),
@@ -526,6 +591,7 @@ def speed_gradient_channels(
         q,
         v_lyap,
         u_err,
+        u_norm,
         terms,
         mismatch,
     )
@@ -549,6 +615,9 @@ def speed_gradient_channels(
         "Q": Channel(q, "J", (), "cost Q, eq. (8)"),
         "V": Channel(v_lyap, "J", (), "Lyapunov function V, eq. (14), U_k* from the plant"),
         "u_error": Channel(u_err, "SI", ("group",), "||U_k - U_k*||_F per group"),
+        "u_norm": Channel(
+            u_norm, "SI", ("group",), "||U_k||_F per group (parameter drift, docs/controller.md)"
+        ),
         "mismatch_b": Channel(
             mismatch,
             WRENCH_UNITS,
