@@ -61,7 +61,10 @@ def scenario(*, sloshing: bool = False, gains: dict[str, Any] | None = None) -> 
         "variations": variations,
         "controller": {
             "kind": "speed_gradient",
-            "gains": {k: list(v) for k, v in (gains or PAPER_GAINS).items()},
+            "gains": {
+                k: list(v) if isinstance(v, tuple | list) else v
+                for k, v in (gains or PAPER_GAINS).items()
+            },
         },
     }
 

@@ -32,7 +32,7 @@ def gains_claim(gains: dict[str, Any]) -> Claim:
 
 
 def paper_record() -> dict[str, Any]:
-    return {k: list(v) for k, v in PAPER_GAINS.items()}
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in PAPER_GAINS.items()}
 
 
 #: One alteration per field of SpeedGradientGains, and the words that must name it. A field
@@ -46,6 +46,9 @@ ALTERED: dict[str, tuple[Any, str]] = {
     "gamma": ([4.0] * 13 + [100.0, 200.0, 40.0, 0.16], "Gamma_14 = 100 I"),
     "adapt": ([True] * 2 + [False] + [True] * 14, "adaptation off for U_3"),
     "leakage": ([0.0] * 4 + [0.1] + [0.0] * 12, "leakage sigma_5 = 0.1"),
+    "e_modification": ([0.0] * 6 + [0.5] + [0.0] * 10, "e-modification nu_7 = 0.5"),
+    "dead_zone": (0.002, "dead zone d0 = 0.002 m/s"),
+    "projection_radius": ([100.0] * 17, "M_16 = 100"),
 }
 
 
@@ -77,6 +80,9 @@ def test_the_gains_claim_fails_for_each_altered_field(field: str) -> None:
         "gamma": "Gamma_",
         "adapt": "adaptation",
         "leakage": "leakage",
+        "e_modification": "e-modification",
+        "dead_zone": "dead zone",
+        "projection_radius": "projection",
     }
     assert not any(named[o] in c.measured for o in others)
 
@@ -90,6 +96,17 @@ def test_a_record_without_a_field_is_not_measured_rather_than_taken_as_the_defau
     c = gains_claim(gains)
     assert c.verdict == NOT_MEASURED
     assert f"record no {field}" in c.measured
+
+
+def test_a_record_from_before_the_robust_modifications_holds() -> None:
+    """Records written before e_modification, dead_zone and projection_radius existed lack
+    them: those runs had them off, so the claim is judged on the other fields."""
+    gains = paper_record()
+    for field in ("e_modification", "dead_zone", "projection_radius"):
+        del gains[field]
+    assert gains_claim(gains).verdict == HOLDS
+    gains["leakage"] = ALTERED["leakage"][0]
+    assert gains_claim(gains).verdict == NOT_HOLD
 
 
 def test_the_same_gains_written_as_full_matrices_hold() -> None:

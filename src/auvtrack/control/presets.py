@@ -12,6 +12,9 @@ disk. A file holds::
     gamma = [4, 4, ..., 0.16]      # 17 entries Gamma_1..Gamma_17, each scalar, 6 or 6x6
     adapt = [true, ...]            # optional, 17 booleans (adaptation on/off per group)
     leakage = [0.0, ...]           # optional, 17 numbers sigma_k >= 0
+    e_modification = [0.0, ...]    # optional, 17 numbers nu_k >= 0 (docs/controller.md,
+    dead_zone = 0.0                # optional, d0 >= 0 [m/s, rad/s]    "Robust adaptation")
+    projection_radius = [...]      # optional, 17 numbers M_k > 0
 
 and is checked like every configuration file: unknown keys, a missing key and a gain that is
 not symmetric positive (semi-)definite are :class:`~auvtrack.errors.ConfigError` naming the
@@ -65,7 +68,16 @@ from auvtrack.dynamics.vehicle import Vehicle, load_vehicle
 from auvtrack.io.config import Frozen, read_toml, resolve_file, shipped_files, validate
 
 #: Keys of a gains file that are handed to :class:`SpeedGradientGains`.
-_GAIN_KEYS = ("K_p", "K_v", "gamma", "adapt", "leakage")
+_GAIN_KEYS = (
+    "K_p",
+    "K_v",
+    "gamma",
+    "adapt",
+    "leakage",
+    "e_modification",
+    "dead_zone",
+    "projection_radius",
+)
 
 #: Groups of :func:`identifiable_errors`: name -> indices (0-based) of U_1..U_17.
 #: C: U_1..U_6 together (U_i[:, j] and U_j[:, i] both multiply v_i v_j); Dl: U_7;
@@ -92,8 +104,8 @@ class GainsFile(Frozen):
     description : str
     source : str
         Where the numbers come from (paper section, design note).
-    K_p, K_v, gamma, adapt, leakage
-        As :class:`SpeedGradientGains` (``adapt`` and ``leakage`` optional).
+    K_p, K_v, gamma, adapt, leakage, e_modification, dead_zone, projection_radius
+        As :class:`SpeedGradientGains` (all but K_p, K_v and gamma optional).
     """
 
     name: str = Field(min_length=1)
@@ -104,6 +116,9 @@ class GainsFile(Frozen):
     gamma: Any
     adapt: Any = None
     leakage: Any = None
+    e_modification: Any = None
+    dead_zone: Any = None
+    projection_radius: Any = None
 
 
 @dataclass(frozen=True)

@@ -47,12 +47,15 @@ LAW_CLAIMS = ("unknown_start", "gains", "v_decreases", "q_decreases")
 #: The case-study tuning of the paper, Section 7 (K_p, K_v diagonals; Gamma_k = gamma_k I),
 #: with its law (12) as printed: every U_k adapted, no leakage. One entry per field of
 #: :class:`~auvtrack.control.speed_gradient.SpeedGradientGains`.
-PAPER_GAINS: dict[str, tuple[float | bool, ...]] = {
+PAPER_GAINS: dict[str, tuple[float | bool, ...] | float | None] = {
     "K_p": (1.0, 1.0, 1.0, 3.0, 3.0, 1.0),
     "K_v": (5e4, 5e4, 7.5e4, 5e4, 1e5, 2.5e4),
     "gamma": (4.0,) * 13 + (200.0, 200.0, 40.0, 0.16),
     "adapt": (True,) * 17,
     "leakage": (0.0,) * 17,
+    "e_modification": (0.0,) * 17,
+    "dead_zone": 0.0,
+    "projection_radius": None,
 }
 
 #: The thrust-error bound the paper reports for its case study, Section 7 / Fig. 5 [%].
@@ -124,15 +127,30 @@ def _gain_difference(name: str, run: np.ndarray, paper: np.ndarray) -> str | Non
     if name == "leakage":
         k = [i for i in range(run.shape[0]) if run[i] != paper[i]]
         return "leakage " + ", ".join(f"sigma_{i + 1} = {run[i]:g}" for i in k)
+    if name == "e_modification":
+        k = [i for i in range(run.shape[0]) if run[i] != paper[i]]
+        return "e-modification " + ", ".join(f"nu_{i + 1} = {run[i]:g}" for i in k)
+    if name == "dead_zone":
+        return f"dead zone d0 = {run[0]:g} m/s"
+    if name == "projection_radius":
+        k = [i for i in range(run.shape[0]) if run[i] != paper[i]]
+        return "projection onto ||U_k - U_k(0)|| <= " + ", ".join(
+            f"M_{i + 1} = {run[i]:g}" for i in k
+        )
     return f"{name} = {np.array2string(run.ravel(), precision=4, separator=', ')}"
 
 
 def gain_arrays(gains: Any) -> dict[str, np.ndarray]:
     """Every field of a :class:`~auvtrack.control.speed_gradient.SpeedGradientGains` as
     the arrays the law uses (K_p, K_v (6, 6); gamma (17, 6, 6); adapt (17,) as 0/1;
-    leakage (17,)), keyed by field name; a field without an array is an error (so a new
+    leakage (17,); e_modification (17,), dead_zone (1,), projection_radius (17,), inf for
+    none), keyed by field name; a field without an array is an error (so a new
     field cannot be left out of the comparison)."""
-    return dict(zip(type(gains).model_fields, gains.arrays(), strict=True))
+    return dict(zip(type(gains).model_fields, gains.arrays() + gains.robust_arrays(), strict=True))
+
+
+#: Fields of SpeedGradientGains that a record may lack (off when absent).
+_ROBUST = ("e_modification", "dead_zone", "projection_radius")
 
 
 def _gains_claim(scenario: dict[str, Any]) -> Claim:
@@ -142,7 +160,8 @@ def _gains_claim(scenario: dict[str, Any]) -> Claim:
         "the design parameters for the adaptive laws are tuned as K_p = diag(1, 1, 1, 3, 3, 1), "
         "K_v = diag(5e4, 5e4, 7.5e4, 5e4, 1e5, 2.5e4), Gamma_1..13 = 4 I, "
         "Gamma_14 = Gamma_15 = 200 I, Gamma_16 = 40 I, Gamma_17 = 0.16 I "
-        "(with the law (12) as printed: every U_k adapted, no leakage)"
+        "(with the law (12) as printed: every U_k adapted, no leakage, no other robust "
+        "modification)"
     )
     source = "Section 7"
     ctrl = scenario.get("controller")
@@ -151,7 +170,9 @@ def _gains_claim(scenario: dict[str, Any]) -> Claim:
         return _missing("gains", statement, source, "the scenario records no controller gains")
     # every field the law has, none taken from a default: a record without adapt or
     # leakage cannot say that the run used the paper's law
-    absent = [f for f in SpeedGradientGains.model_fields if f not in gains]
+    # (the robust modifications' fields are younger than the records that lack them: absent,
+    # they were off)
+    absent = [f for f in SpeedGradientGains.model_fields if f not in gains and f not in _ROBUST]
     if absent:
         return _missing(
             "gains", statement, source, f"the scenario's gains record no {', '.join(absent)}"

@@ -71,6 +71,39 @@ class SpeedGradientController(_Digital):
     gamma_scale: float = Field(default=1.0, gt=0.0, allow_inf_nan=False)
     known_current: bool = False
     known_cable: bool = False
+    # robust adaptation (docs/controller.md, "Robust adaptation"): left out, the gains' own
+    # (off in every shipped preset); a number applies to all 17 groups
+    e_modification: float | list[float] | None = None
+    dead_zone: float | None = Field(default=None, ge=0.0, allow_inf_nan=False)
+    projection_radius: float | list[float] | None = None
+
+    @field_validator("e_modification", "projection_radius")
+    @classmethod
+    def _per_group(
+        cls, v: float | list[float] | None, info: ValidationInfo
+    ) -> float | list[float] | None:
+        if v is None:
+            return v
+        values = [v] * 17 if isinstance(v, int | float) else list(v)
+        if len(values) != 17:
+            raise ValueError(f"a number or 17 numbers (one per group U_1..U_17), got {len(values)}")
+        if info.field_name == "e_modification":
+            if any(not (x >= 0.0 and math.isfinite(x)) for x in values):
+                raise ValueError("e-modification nu_k must be finite numbers >= 0 (0: off)")
+        elif any(not (x > 0.0 and math.isfinite(x)) for x in values):
+            raise ValueError("projection radii M_k must be finite numbers > 0")
+        return v
+
+    def robust_update(self) -> dict[str, Any]:
+        """The gains fields these keys set (those given)."""
+        out: dict[str, Any] = {}
+        for key in ("e_modification", "projection_radius"):
+            v = getattr(self, key)
+            if v is not None:
+                out[key] = [float(v)] * 17 if isinstance(v, int | float) else [float(x) for x in v]
+        if self.dead_zone is not None:
+            out["dead_zone"] = float(self.dead_zone)
+        return out
 
 
 class ComputedTorqueController(_Digital):
@@ -678,6 +711,9 @@ def _speed_gradient(c: Any, vehicle: Any) -> Any:
         g = g.model_copy(
             update={"gamma": [(np.asarray(x, float) * c.gamma_scale).tolist() for x in g.gamma]}
         )
+    robust = c.robust_update()
+    if robust:  # validated as the scenario's keys
+        g = g.model_copy(update=robust)
     return SpeedGradient(g, known_current=c.known_current, known_cable=c.known_cable)
 
 
