@@ -63,7 +63,7 @@ def test_without_delta_f_the_claim_is_not_measured() -> None:
 
 
 def test_other_gains_are_named() -> None:
-    gains = {k: list(v) for k, v in PAPER_GAINS.items()}
+    gains = {k: list(v) if isinstance(v, tuple) else v for k, v in PAPER_GAINS.items()}
     gains["K_p"][3] = 2.0
     c = claims_of(gains=gains)
     assert c["gains"].verdict == NOT_HOLD
