@@ -22,6 +22,11 @@ the ocean current and of the cable force). It is validated by the pydantic model
   which the closed loop applies to the thrusters it has;
 * a list of :class:`MissionEvent` records (time, kind, label) for plots.
 
+A mission may be geodetic (:mod:`auvtrack.guidance.geodetic`): an ``origin`` (latitude,
+longitude, depth) places its NED frame on the WGS84 ellipsoid, waypoints may then be given
+by ``latitude``, ``longitude`` and ``depth`` (converted to NED, depth held), and a
+``start_time`` (UTC) dates the mission clock's t = 0 for the result files and the ROS export.
+
 Every cross-field problem (times that do not increase, timing faster than the limits, pitch
 too close to the Euler singularity at +-90 deg, events at waypoints that do not exist) is a
 :class:`~auvtrack.errors.ConfigError` that names the file, the dotted key (for example
@@ -35,6 +40,7 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from datetime import date, datetime
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -45,6 +51,7 @@ from auvtrack.actuators.faults import ThrusterFault, check_fault, check_no_confl
 from auvtrack.dynamics.environment import CURRENT_STEP_WINDOW, CurrentChange, WrenchLevel
 from auvtrack.dynamics.variations import SamplePickup, Sloshing
 from auvtrack.errors import ConfigError
+from auvtrack.guidance.geodetic import GeodeticOrigin, geodetic_to_ned, parse_start_time
 from auvtrack.guidance.primitives import hold, waypoint_spline
 from auvtrack.guidance.reference import Reference, concatenate
 from auvtrack.io.config import (
@@ -83,6 +90,26 @@ def _parse_waypoint_ref(value: Any) -> int | str:
     raise ValueError("a waypoint is given by its index (integer >= 0) or its name (text)")
 
 
+def _parse_start_time(value: Any) -> datetime:
+    """An instant with a time zone: ISO 8601 text, or a TOML offset date-time."""
+    if isinstance(value, datetime):
+        if value.tzinfo is None or value.utcoffset() is None:
+            raise ValueError(
+                f"no time zone in {value.isoformat()}: give the instant in UTC ('...Z') or "
+                "with its offset ('...+01:00')"
+            )
+        return parse_start_time(value.isoformat())
+    if isinstance(value, date):
+        raise ValueError(
+            f"a date ({value.isoformat()}) is not an instant: give the date and time with its "
+            "time zone, e.g. '2026-03-01T12:00:00Z'"
+        )
+    if not isinstance(value, str):
+        raise ValueError("start_time is ISO 8601 text with a time zone, e.g. '2026-03-01T12:00:00Z'")
+    return parse_start_time(value)
+
+
+StartTime = Annotated[datetime, PlainValidator(_parse_start_time)]
 YawDeg = Annotated[float | Literal["travel"], PlainValidator(_parse_yaw)]
 WaypointRef = Annotated[int | str, PlainValidator(_parse_waypoint_ref)]
 
@@ -125,6 +152,29 @@ class Limits(Frozen):
     pitch_margin_deg: float = Field(default=10.0, ge=0.0, lt=90.0)
 
 
+class Origin(Frozen):
+    """Where a geodetic mission's NED frame is (:mod:`auvtrack.guidance.geodetic`).
+
+    Attributes
+    ----------
+    latitude : float
+        Geodetic latitude, WGS84 [deg], in [-90, 90].
+    longitude : float
+        Longitude [deg], in [-180, 180].
+    depth : float
+        Depth of the origin point [m], >= 0; default 0. Its NED position is (0, 0, depth).
+    """
+
+    latitude: float = Field(ge=-90.0, le=90.0, allow_inf_nan=False)
+    longitude: float = Field(ge=-180.0, le=180.0, allow_inf_nan=False)
+    depth: float = Field(default=0.0, ge=0.0, allow_inf_nan=False)
+
+
+#: The keys of a waypoint's position, in its two forms.
+NED_KEYS = ("x", "y", "z")
+GEODETIC_KEYS = ("latitude", "longitude", "depth")
+
+
 class Waypoint(Frozen):
     """One waypoint: a pose, when it is reached, and whether the vehicle stops there.
 
@@ -133,7 +183,13 @@ class Waypoint(Frozen):
     name : str, optional
         Label (unique in the mission); events may refer to it.
     x, y, z : float
-        Position, NED [m] (z is depth, positive down).
+        Position, NED [m] (z is depth, positive down). Or, in a mission with an ``origin``,
+        give ``latitude``, ``longitude`` and ``depth`` instead (not both forms).
+    latitude, longitude : float
+        Geodetic latitude in [-90, 90] and longitude in [-180, 180], WGS84 [deg].
+    depth : float
+        Depth [m]: the waypoint is at geodetic height -depth (held: its NED z is larger
+        far from the origin, docs/missions.md).
     roll_deg, pitch_deg : float
         Roll and pitch [deg]; default 0.
     yaw_deg : float or "travel"
@@ -152,9 +208,12 @@ class Waypoint(Frozen):
     """
 
     name: str | None = None
-    x: FiniteFloat
-    y: FiniteFloat
-    z: FiniteFloat
+    x: FiniteFloat | None = None
+    y: FiniteFloat | None = None
+    z: FiniteFloat | None = None
+    latitude: float | None = Field(default=None, ge=-90.0, le=90.0, allow_inf_nan=False)
+    longitude: float | None = Field(default=None, ge=-180.0, le=180.0, allow_inf_nan=False)
+    depth: FiniteFloat | None = None
     roll_deg: float = Field(default=0.0, ge=-180.0, le=180.0)
     pitch_deg: float = Field(default=0.0, ge=-90.0, le=90.0)
     yaw_deg: YawDeg = "travel"
@@ -319,6 +378,10 @@ class MissionSpec(Frozen):
     description : str
     vehicle : str, optional
         Name of the shipped vehicle the mission was designed for (informational).
+    origin : Origin, optional
+        Places the NED frame on the earth (a geodetic mission).
+    start_time : datetime, optional
+        The UTC instant of the mission clock's t = 0 (ISO 8601 with a time zone).
     limits : Limits
     waypoints : tuple of Waypoint, at least 2
     events : tuple of SampleEvent | SloshEvent | CurrentEvent | CableEvent | ThrusterFaultEvent
@@ -327,6 +390,8 @@ class MissionSpec(Frozen):
     name: PathSafeName
     description: str = ""
     vehicle: str | None = None
+    origin: Origin | None = None
+    start_time: StartTime | None = None
     limits: Limits = Field(default_factory=Limits)
     waypoints: tuple[Waypoint, ...] = Field(min_length=2)
     events: tuple[EventSpec, ...] = ()
@@ -432,6 +497,30 @@ class Mission:
         return self.spec.limits
 
     @property
+    def origin(self) -> GeodeticOrigin | None:
+        """Where the NED frame is on the earth (``origin`` in the file), or None."""
+        o = self.spec.origin
+        return None if o is None else GeodeticOrigin(o.latitude, o.longitude, o.depth)
+
+    @property
+    def start_time(self) -> datetime | None:
+        """The UTC instant of t = 0 of the mission clock (``start_time``), or None."""
+        return self.spec.start_time
+
+    def geodetic_record(self) -> dict[str, Any] | None:
+        """``origin`` and ``start_time`` as a result records them (None when the mission
+        has neither): the scenario's ``geodetic`` entry, which the result file and the
+        ROS export read."""
+        from auvtrack.guidance.geodetic import iso_utc
+
+        if self.origin is None and self.start_time is None:
+            return None
+        return {
+            "origin": None if self.origin is None else self.origin.record(),
+            "start_time": None if self.start_time is None else iso_utc(self.start_time),
+        }
+
+    @property
     def t_start(self) -> float:
         """Mission start [s] (the first waypoint's time)."""
         return self.reference.t_start
@@ -522,7 +611,75 @@ def _timing_key(wp: Waypoint) -> str:
     return "time"
 
 
-def _resolve_times(spec: MissionSpec, file: str | None) -> tuple[np.ndarray, np.ndarray]:
+def _positions(spec: MissionSpec, file: str | None) -> np.ndarray:
+    """(n, 3) NED positions of the waypoints [m]: as given, or converted from latitude,
+    longitude and depth at the mission's origin (depth held, :mod:`~auvtrack.guidance.geodetic`).
+
+    Raises
+    ------
+    ConfigError
+        A waypoint with keys of both forms, or an incomplete one; waypoints of both forms in
+        one mission; geodetic waypoints without an ``origin``.
+    """
+    forms: list[str] = []
+    for k, w in enumerate(spec.waypoints):
+        ned = [key for key in NED_KEYS if getattr(w, key) is not None]
+        geo = [key for key in GEODETIC_KEYS if getattr(w, key) is not None]
+        if ned and geo:
+            raise ConfigError(
+                f"a waypoint's position is NED (x, y, z) or geodetic (latitude, longitude, "
+                f"depth), not both (it has {', '.join(ned + geo)})",
+                file=file,
+                key=f"waypoints[{k}].{geo[0]}",
+                value=getattr(w, geo[0]),
+            )
+        keys = GEODETIC_KEYS if geo else NED_KEYS
+        missing = [key for key in keys if getattr(w, key) is None]
+        if missing:
+            raise ConfigError(
+                f"required key is missing: a waypoint gives {', '.join(keys)}"
+                + (" (or x, y, z)" if geo else " (or latitude, longitude, depth with an origin)"),
+                file=file,
+                key=f"waypoints[{k}].{missing[0]}",
+                has_value=False,
+            )
+        forms.append("geodetic" if geo else "NED")
+        if forms[k] != forms[0]:
+            first = GEODETIC_KEYS[0] if forms[0] == "geodetic" else NED_KEYS[0]
+            here = keys[0]
+            raise ConfigError(
+                f"waypoints mix the NED and the geodetic forms: waypoint 0 is {forms[0]} (it "
+                f"gives {first}), this one {forms[k]}; give every waypoint in one form",
+                file=file,
+                key=f"waypoints[{k}].{here}",
+                value=getattr(w, here),
+            )
+    if forms[0] == "NED":
+        return np.array([[w.x, w.y, w.z] for w in spec.waypoints], dtype=float)
+    if spec.origin is None:
+        raise ConfigError(
+            "geodetic waypoints need the mission's origin: add an [origin] table with "
+            "latitude, longitude (and depth) where the NED frame is",
+            file=file,
+            key="waypoints[0].latitude",
+            value=spec.waypoints[0].latitude,
+        )
+    o = spec.origin
+    wps = spec.waypoints
+    try:
+        return geodetic_to_ned(
+            [w.latitude for w in wps],
+            [w.longitude for w in wps],
+            [w.depth for w in wps],
+            GeodeticOrigin(o.latitude, o.longitude, o.depth),
+        )
+    except ConfigError as exc:  # pymap3d not installed: say which file needs it
+        raise ConfigError(exc.problem, file=file, key="waypoints[0].latitude") from None
+
+
+def _resolve_times(
+    spec: MissionSpec, pos: np.ndarray, file: str | None
+) -> tuple[np.ndarray, np.ndarray]:
     wps = spec.waypoints
     n = len(wps)
     arr = np.zeros(n)
@@ -556,8 +713,7 @@ def _resolve_times(spec: MissionSpec, file: str | None) -> tuple[np.ndarray, np.
                 key=f"waypoints[{k}].{given[1]}",
                 value=getattr(wp, given[1]),
             )
-        p_prev = np.array([wps[k - 1].x, wps[k - 1].y, wps[k - 1].z])
-        p_here = np.array([wp.x, wp.y, wp.z])
+        p_prev, p_here = pos[k - 1], pos[k]
         if wp.time is not None:
             if not wp.time > dep[k - 1]:
                 prev = wps[k - 1]
@@ -592,11 +748,12 @@ def _bearing(d: np.ndarray) -> float | None:
     return math.atan2(d[1], d[0]) if math.hypot(d[0], d[1]) > _MIN_TRAVEL else None
 
 
-def _resolve_poses(spec: MissionSpec, stops: set[int], file: str | None) -> np.ndarray:
+def _resolve_poses(
+    spec: MissionSpec, pos: np.ndarray, stops: set[int], file: str | None
+) -> np.ndarray:
     """Poses (n, 6) in radians, travel yaw resolved, yaw unwrapped along the waypoints."""
     wps = spec.waypoints
     n = len(wps)
-    pos = np.array([[w.x, w.y, w.z] for w in wps])
     limit = 90.0 - spec.limits.pitch_margin_deg
     poses = np.zeros((n, 6))
     poses[:, :3] = pos
@@ -943,10 +1100,11 @@ def build_mission(spec: MissionSpec, *, file: str | Path | None = None) -> Missi
                     value=w.name,
                 )
             seen[w.name] = k
-    arr, dep = _resolve_times(spec, fname)
+    pos = _positions(spec, fname)
+    arr, dep = _resolve_times(spec, pos, fname)
     n = len(spec.waypoints)
     stop_set = {0, n - 1} | {k for k, w in enumerate(spec.waypoints) if w.stop or w.hold > 0.0}
-    poses = _resolve_poses(spec, stop_set, fname)
+    poses = _resolve_poses(spec, pos, stop_set, fname)
     stops = sorted(stop_set)
     holds = np.array([w.hold for w in spec.waypoints])
     ref = _build_path(arr, dep, poses, stops, holds)
