@@ -1035,17 +1035,23 @@ def _record(spec: ScenarioSpec, controller: Any, mission: Any) -> dict[str, Any]
         rec["controller"]["gains"] = gains.model_dump(mode="json")
     variations = mission.variations() if callable(getattr(mission, "variations", None)) else ()
     rec["mission_variations"] = [v.model_dump(mode="json") for v in variations]
+    geodetic = getattr(mission, "geodetic_record", None)
+    if callable(geodetic) and (geo := geodetic()) is not None:
+        # a geodetic mission's origin and start time: the result file's time units, its
+        # latitude/longitude channels and the ROS export's stamps read them
+        rec["geodetic"] = geo
     return rec
 
 
 def run_scenario(spec: ScenarioSpec, progress: Any = None, stream: Path | None = None) -> Any:
     """Simulate a scenario; ``progress(t, t_end)`` is called as the run advances; with
     ``stream`` the channels are written to that file as the run goes (``stream`` of
-    :func:`auvtrack.sim.engine.simulate`)."""
+    :func:`auvtrack.sim.engine.simulate`). A geodetic mission's run carries the vehicle's
+    latitude, longitude and height (:func:`with_geodetic`)."""
     from auvtrack.sim.engine import simulate
 
     parts = build(spec)
-    return simulate(
+    result = simulate(
         parts["vehicle"],
         parts["mission"],
         parts["controller"],
@@ -1053,3 +1059,22 @@ def run_scenario(spec: ScenarioSpec, progress: Any = None, stream: Path | None =
         stream=stream,
         **parts["kwargs"],
     )
+    return with_geodetic(result, parts["mission"])
+
+
+def with_geodetic(result: Any, mission: Any) -> Any:
+    """``result`` with the channels ``latitude``, ``longitude`` and ``height`` (WGS84; from
+    ``eta_n`` through :func:`auvtrack.guidance.geodetic.ned_to_geodetic`) when ``mission``
+    has an origin; as it is otherwise."""
+    from auvtrack.guidance.geodetic import GEODETIC_CHANNELS, geodetic_channels
+    from auvtrack.sim.result import Channel
+
+    origin = getattr(mission, "origin", None)
+    if origin is None or "eta_n" not in result.channels:
+        return result
+    data = geodetic_channels(result["eta_n"], origin)
+    extra = {
+        name: Channel(data[name], units, (), description)
+        for name, (units, description) in GEODETIC_CHANNELS.items()
+    }
+    return result.with_channels(extra)

@@ -105,7 +105,9 @@ def _parse_start_time(value: Any) -> datetime:
             "time zone, e.g. '2026-03-01T12:00:00Z'"
         )
     if not isinstance(value, str):
-        raise ValueError("start_time is ISO 8601 text with a time zone, e.g. '2026-03-01T12:00:00Z'")
+        raise ValueError(
+            "start_time is ISO 8601 text with a time zone, e.g. '2026-03-01T12:00:00Z'"
+        )
     return parse_start_time(value)
 
 

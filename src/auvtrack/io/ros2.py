@@ -24,9 +24,21 @@ FLU frame of the reference pose. Odometry twists are in the child frame (FLU) an
 velocity relative to the earth (``nu_b`` is relative to the water: the current ``vc_n`` is
 added back, REP 105's odometry is earth-relative).
 
-Time. ROS time is the run's ``t`` from an epoch of 0 (the Unix epoch,
-1970-01-01T00:00:00Z): a run has no absolute start time yet. A message at the run's ``t``
-[s] carries the stamp ``round(t * 1e9)`` ns, in its header and as the record's log time.
+Time. ROS time counts nanoseconds from the Unix epoch (1970-01-01T00:00:00Z). A run whose
+mission has a ``start_time`` (UTC; the instant of the mission clock's t = 0) is stamped from
+it: a message at the run's ``t`` [s] carries ``start_ns + round(t * 1e9)`` ns, with
+``start_ns`` the start time in ns since the epoch (exact: it has microseconds), in its
+header and as the record's log time. A run without a start time is stamped from the epoch
+itself (``start_ns = 0``).
+
+Geodetic position. A run of a geodetic mission (an ``origin``: docs/missions.md) has the
+channels ``latitude``, ``longitude`` and ``height`` (WGS84); they are written as
+``sensor_msgs/msg/NavSatFix`` on ``/auvtrack/fix`` (frame ``base_link``), one a log point:
+the vehicle's true position, so ``status.status = STATUS_FIX`` and ``status.service = 0``
+(no satellite system: no receiver made it) and the covariance is known and zero
+(``COVARIANCE_TYPE_KNOWN``); ``altitude`` is the height above the WGS84 ellipsoid
+(NavSatFix's definition), minus the depth. A receiver would have no fix under water; the
+GNSS sensor model (docs/sensors.md) is what gives fixes at the surface.
 
 A failed or diverged run is exported with its status and message in the metadata
 (:func:`metadata`), on the latched ``/auvtrack/metadata`` topic and as the last message
@@ -64,6 +76,7 @@ __all__ = [
     "frd_to_flu",
     "metadata",
     "ned_frd_to_enu_flu",
+    "start_ns",
     "typestore",
 ]
 
@@ -96,6 +109,13 @@ TOPICS: tuple[tuple[str, str, str, str], ...] = (
         "covariance[0] = -1 (not provided)",
     ),
     ("/tf", "tf2_msgs/msg/TFMessage", "eta_n, eta_r_n", "map -> base_link and map -> reference"),
+    (
+        "/auvtrack/fix",
+        "sensor_msgs/msg/NavSatFix",
+        "latitude, longitude, height",
+        "a geodetic mission's run only: the vehicle's true WGS84 position (status FIX, "
+        "service 0, covariance known and zero; altitude = height above the ellipsoid)",
+    ),
     (
         "/auvtrack/wrench/commanded",
         "geometry_msgs/msg/WrenchStamped",
@@ -265,15 +285,28 @@ def typestore() -> Any:
     return get_typestore(Stores.ROS2_JAZZY)
 
 
-def _stamps_ns(t: np.ndarray) -> np.ndarray:
-    """ROS time [ns] of the run's instants ``t`` [s], from the epoch 0 (module docstring)."""
+def start_ns(result: SimulationResult) -> int:
+    """ROS time [ns since the Unix epoch] of the run's t = 0: its mission's ``start_time``
+    (the scenario's ``geodetic`` entry), else 0 (module docstring, "Time")."""
+    from auvtrack.guidance.geodetic import parse_start_time, unix_ns
+    from auvtrack.sim.cf import start_time_of
+
+    text = start_time_of(result.scenario)
+    return 0 if text is None else unix_ns(parse_start_time(text))
+
+
+def _stamps_ns(t: np.ndarray, start: int = 0) -> np.ndarray:
+    """ROS time [ns] of the run's instants ``t`` [s]: ``start`` [ns since the epoch] plus
+    ``round(t * 1e9)`` (module docstring)."""
     ns = np.rint(np.asarray(t, dtype=float) * 1e9)
-    if ns.size and (not np.all(np.isfinite(ns)) or ns.min() < 0 or ns.max() >= 2**31 * 1e9):
+    lo, hi = -start, 2**31 * 10**9 - start  # builtin_interfaces/Time: sec in [0, 2^31)
+    if ns.size and (not np.all(np.isfinite(ns)) or ns.min() < lo or ns.max() >= hi):
         raise ConfigError(
-            "the run's instants are not finite times in [0, 2^31) s: no ROS time stamps them",
+            f"the run's instants (from its start {start * 1e-9:.9g} s after the epoch) are not "
+            "finite times in [0, 2^31) s from the epoch: no ROS time stamps them",
             key="time",
         )
-    return ns.astype(np.int64)
+    return ns.astype(np.int64) + np.int64(start)
 
 
 class _Messages:
@@ -350,6 +383,21 @@ class _Messages:
     def string(self, text: str) -> Any:
         return self.T["std_msgs/msg/String"](data=text)
 
+    def fix(self, ns: int, lat: float, lon: float, h: float) -> Any:
+        """The vehicle's true position as a NavSatFix (module docstring)."""
+        T = self.T
+        status_t = T["sensor_msgs/msg/NavSatStatus"]
+        fix_t = T["sensor_msgs/msg/NavSatFix"]
+        return fix_t(
+            header=self.header(ns, BASE_LINK),
+            status=status_t(status=status_t.STATUS_FIX, service=0),
+            latitude=float(lat),
+            longitude=float(lon),
+            altitude=float(h),
+            position_covariance=np.zeros(9),
+            position_covariance_type=fix_t.COVARIANCE_TYPE_KNOWN,
+        )
+
 
 @dataclass(frozen=True)
 class _Topic:
@@ -423,6 +471,7 @@ def metadata(
         The topics written: name, message type, message count.
     """
     from auvtrack import __version__
+    from auvtrack.sim.cf import start_time_of
 
     said = {name: (chans, what) for name, _, chans, what in TOPICS}
     said.update({name: (chan, what) for chan, (name, what) in THRUSTER_TOPICS.items()})
@@ -450,8 +499,14 @@ def metadata(
         },
         "time": {
             "epoch": "1970-01-01T00:00:00Z",
-            "stamp": "ROS time = the run's t [s] from the epoch, round(t * 1e9) ns; the run "
-            "has no absolute start time",
+            "start_time": start_time_of(result.scenario),
+            "stamp": (
+                "ROS time = the run's t [s] from the epoch, round(t * 1e9) ns; the run has no "
+                "absolute start time"
+                if start_time_of(result.scenario) is None
+                else "ROS time = start_time + the run's t [s]: start_time's ns since the "
+                "epoch + round(t * 1e9) ns"
+            ),
             "log_points": int(result.time.shape[0]),
             "t_start_s": float(result.time[0]) if result.time.size else None,
             "t_end_s": float(result.time[-1]) if result.time.size else None,
@@ -477,7 +532,8 @@ def _topics(result: SimulationResult, events: list[dict[str, Any]], ts: Any) -> 
     they are written, in time order)."""
     m = _Messages(ts)
     t = result.time
-    ns = _stamps_ns(t)
+    start = start_ns(result)
+    ns = _stamps_ns(t, start)
     n = int(t.shape[0])
     ch = result.channels
     eta = np.asarray(result["eta_n"], dtype=float)
@@ -524,7 +580,16 @@ def _topics(result: SimulationResult, events: list[dict[str, Any]], ts: Any) -> 
 
         return records
 
-    ev_ns = _stamps_ns(np.array([e["time"] for e in events]))
+    ev_ns = _stamps_ns(np.array([e["time"] for e in events]), start)
+
+    geo = all(name in ch for name in ("latitude", "longitude", "height"))
+
+    def fixes() -> Iterator[tuple[int, Any]]:
+        lat, lon, h = (
+            np.asarray(result[k], dtype=float) for k in ("latitude", "longitude", "height")
+        )
+        for i in range(n):
+            yield int(ns[i]), m.fix(int(ns[i]), lat[i], lon[i], h[i])
 
     def event_records() -> Iterator[tuple[int, Any]]:
         for e, stamp in zip(events, ev_ns, strict=True):
@@ -542,6 +607,8 @@ def _topics(result: SimulationResult, events: list[dict[str, Any]], ts: Any) -> 
             _Topic("/auvtrack/reference/odometry", "nav_msgs/msg/Odometry", False, ref_odom, n)
         )
     topics.append(_Topic("/tf", "tf2_msgs/msg/TFMessage", False, tf, n))
+    if geo:
+        topics.append(_Topic("/auvtrack/fix", "sensor_msgs/msg/NavSatFix", False, fixes, n))
     for name, topic in (
         ("tau_cmd_b", "/auvtrack/wrench/commanded"),
         ("tau_t_b", "/auvtrack/wrench/applied"),
@@ -832,7 +899,8 @@ def export_run(
     listed += [(tp.name, tp.msgtype, tp.count) for tp in topics]
     meta = metadata(result, source, manifest, listed)
     text = json.dumps(meta, sort_keys=True)
-    stamp = int(_stamps_ns(result.time[:1])[0]) if result.time.size else 0
+    start = start_ns(result)
+    stamp = int(_stamps_ns(result.time[:1], start)[0]) if result.time.size else start
 
     def meta_records() -> Iterator[tuple[int, Any]]:
         yield stamp, _Messages(ts).string(text)

@@ -30,9 +30,9 @@ from typing import Any
 #: The conventions a result file follows (its ``Conventions`` attribute).
 CONVENTIONS = "CF-1.10"
 
-#: The time origin of a result file. Missions have no absolute start time yet, so the run's
-#: start, t = 0, is put at this instant; a geodetic mission with a UTC start time (issue 21,
-#: item 5) will give its own.
+#: The time origin of a result file whose mission has no absolute start time: the run's
+#: start, t = 0, is put at this instant. A mission with a ``start_time`` (UTC; issue 21,
+#: item 5) gives its own (:func:`time_units`).
 TIME_EPOCH = "1970-01-01 00:00:00"
 TIME_UNITS = f"seconds since {TIME_EPOCH}"
 CALENDAR = "standard"
@@ -41,6 +41,15 @@ CALENDAR = "standard"
 REFERENCES = (
     'Jordán and Bustamante, "A Totally Stable Adaptive Control for Path Tracking of '
     'Time-Varying Autonomous Underwater Vehicles", IFAC 2007'
+)
+
+#: The comment of a file whose mission has a start time (:func:`global_attributes`).
+COMMENT_DATED = (
+    "Simulated run of an underwater vehicle (6-DOF Fossen model, NED frame: x north, y "
+    "east, z down = depth; body frame FRD; Euler angles zyx). Time is the mission clock, "
+    "from the mission's start_time (UTC) at t = 0. A channel whose components carry "
+    "different units is stored as one variable per component; auvtrack.load_result "
+    "rebuilds it (attributes auvtrack_*). See docs/results.md."
 )
 
 COMMENT = (
@@ -96,6 +105,14 @@ COMPONENT_WORDS: dict[str, dict[str, str]] = {
 #: - vc_n x, y: the current's velocity along north and east (NED):
 #:   ``northward_sea_water_velocity``, ``eastward_sea_water_velocity`` (the table has no
 #:   downward one; ``upward_sea_water_velocity`` has the opposite sign).
+#: Standard names of channels written whole (one variable): the geodetic position of a
+#: geodetic mission's run (:mod:`auvtrack.guidance.geodetic`), WGS84.
+CHANNEL_STANDARD_NAMES: dict[str, str] = {
+    "latitude": "latitude",
+    "longitude": "longitude",
+    "height": "height_above_reference_ellipsoid",
+}
+
 STANDARD_NAMES: dict[tuple[str, str], str] = {
     ("eta_n", "z"): "depth",
     ("eta_n", "phi"): "platform_roll_starboard_down",
@@ -133,6 +150,8 @@ def udunits(units: str) -> str | None:
         return "1"
     if text == "%":
         return "percent"
+    if text in ("degrees_north", "degrees_east"):
+        return text
     parts = text.split("/")
     if len(parts) > 2 or not all(p.strip() for p in parts):
         raise ValueError(f"unit {units!r}: at most one '/', with factors on both sides")
@@ -156,13 +175,32 @@ def variable_name(channel: str) -> str:
     return name if name[:1].isalpha() else f"c_{name}"
 
 
-def time_attributes(channel: str | None = None) -> dict[str, Any]:
-    """The attributes of a time coordinate: the result's, or a channel's own instants."""
+def time_units(start_time: str | None = None) -> str:
+    """The ``units`` of a time coordinate: seconds since the mission's ``start_time``
+    (ISO 8601 UTC text, ``2026-03-01T12:00:00Z``: the instant of t = 0), or since
+    :data:`TIME_EPOCH` when it has none."""
+    if start_time is None:
+        return TIME_UNITS
+    return "seconds since " + start_time.removesuffix("Z").replace("T", " ")
+
+
+def start_time_of(scenario: Mapping[str, Any] | None) -> str | None:
+    """The mission's start time (ISO 8601 UTC) a result's scenario records (its
+    ``geodetic`` entry, :meth:`auvtrack.guidance.mission.Mission.geodetic_record`), or None."""
+    geo = (scenario or {}).get("geodetic") or {}
+    value = geo.get("start_time")
+    return None if value is None else str(value)
+
+
+def time_attributes(channel: str | None = None, start_time: str | None = None) -> dict[str, Any]:
+    """The attributes of a time coordinate: the result's, or a channel's own instants;
+    ``start_time``: the mission's (ISO 8601 UTC), the instant of t = 0."""
     whose = "" if channel is None else f" of channel {channel}"
+    since = "the start of the run" if start_time is None else f"the mission's start {start_time}"
     return {
         "standard_name": "time",
-        "long_name": f"time since the start of the run{whose}",
-        "units": TIME_UNITS,
+        "long_name": f"time since {since}{whose}",
+        "units": time_units(start_time),
         "calendar": CALENDAR,
         "axis": "T",
     }
@@ -257,6 +295,8 @@ def channel_variables(
         cf_units = udunits(per[0])
         if cf_units is not None:
             attrs["units"] = cf_units
+        if not dims and channel in CHANNEL_STANDARD_NAMES:
+            attrs["standard_name"] = CHANNEL_STANDARD_NAMES[channel]
         return [FileVariable(base, channel, None, dims, {**attrs, **own})]
     words = COMPONENT_WORDS.get(dims[-1], {})
     out = []
@@ -282,8 +322,11 @@ def channel_variables(
     return out
 
 
-def global_attributes(version: str, integrator: str, history: str) -> dict[str, Any]:
-    """The CF global attributes of a result file (:data:`CF_GLOBALS`)."""
+def global_attributes(
+    version: str, integrator: str, history: str, start_time: str | None = None
+) -> dict[str, Any]:
+    """The CF global attributes of a result file (:data:`CF_GLOBALS`); ``start_time``: the
+    mission's, when it has one (the comment then says the time is from it)."""
     source = f"auvtrack {version} simulation"
     if integrator:
         source += f"; integrator: {integrator}"
@@ -292,5 +335,5 @@ def global_attributes(version: str, integrator: str, history: str) -> dict[str, 
         "source": source,
         "history": history,
         "references": REFERENCES,
-        "comment": COMMENT,
+        "comment": COMMENT if start_time is None else COMMENT_DATED,
     }

@@ -37,7 +37,7 @@ import shutil
 import sys
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -269,7 +269,10 @@ class SimulationResult:
         """(coords, data_vars, attrs) of the file's dataset (CF-1.10, :mod:`auvtrack.sim.cf`),
         as :class:`xarray.Dataset` takes them; ``history``: the global attribute."""
         labels = {**DIMS, **self.coords}
-        coords: dict[str, tuple[Any, ...]] = {"time": ("time", self.time, cf.time_attributes())}
+        start = cf.start_time_of(self.scenario)
+        coords: dict[str, tuple[Any, ...]] = {
+            "time": ("time", self.time, cf.time_attributes(start_time=start))
+        }
         channels = {name: self.channels[name] for name in self.channels}
         fvars = _file_variables(channels, labels)
         used = {d for fv in fvars for d in fv.dims}  # not a split channel's last one
@@ -281,7 +284,7 @@ class SimulationResult:
             ch = channels[fv.channel]
             tdim = _time_dim(fv.channel, ch)
             if ch.time is not None:
-                coords[tdim] = (tdim, ch.time, cf.time_attributes(fv.channel))
+                coords[tdim] = (tdim, ch.time, cf.time_attributes(fv.channel, start))
             data = ch.data if fv.component is None else ch.data[..., fv.component]
             data_vars[fv.name] = ((tdim, *fv.dims), data, fv.attrs)
         return coords, data_vars, _file_attrs(self._attrs(), history)
@@ -294,6 +297,27 @@ class SimulationResult:
 
         coords, data_vars, attrs = self._cf_layout(_history() if history is None else history)
         return xr.Dataset(data_vars=data_vars, coords=coords, attrs=attrs)
+
+    def with_channels(self, extra: Mapping[str, Channel]) -> SimulationResult:
+        """This result with the channels ``extra`` added after its own (derived channels: the
+        geodetic position of a geodetic mission's run). A streamed result's file gets them
+        as variables (appended to it); an in-memory result is copied.
+
+        Raises
+        ------
+        ValueError
+            A channel that is already there, or whose instants are not the result's.
+        """
+        for name, ch in extra.items():
+            if name in self.channels:
+                raise ValueError(f"channel {name!r} is already in the result")
+            if ch.time is not None or ch.data.shape[:1] != self.time.shape:
+                raise ValueError(f"channel {name!r}: not one row per logged instant")
+        if isinstance(self.channels, FileChannels):
+            channels: Mapping[str, Channel] = self.channels.with_added(extra, self.coords)
+        else:
+            channels = {**self.channels, **extra}
+        return replace(self, channels=channels)
 
     def save(self, path: str | Path) -> Path:
         """Write the result to a netCDF file, atomically (temporary name, then rename).
@@ -326,9 +350,11 @@ def _time_dim(name: str, ch: Channel) -> str:
 
 
 def _file_variables(
-    channels: Mapping[str, Channel], labels: Mapping[str, list[str]]
+    channels: Mapping[str, Channel | None], labels: Mapping[str, list[str]], *, skip: bool = False
 ) -> list[cf.FileVariable]:
-    """The file variables of the channels, in their order (:func:`cf.channel_variables`).
+    """The file variables of the channels, in their order (:func:`cf.channel_variables`);
+    with ``skip``, those of the channels given as None are left out (they are in the file
+    already; their names are not checked against the others').
 
     Raises
     ------
@@ -340,6 +366,10 @@ def _file_variables(
         taken[d] = taken[cf.label_name(d)] = f"dimension {d!r} and its labels"
     out: list[cf.FileVariable] = []
     for name, ch in channels.items():
+        if ch is None:
+            if skip:
+                continue
+            raise ValueError(f"channel {name!r}: no data")
         if ch.time is not None:
             taken.setdefault(_time_dim(name, ch), f"the instants of channel {name!r}")
         for fv in cf.channel_variables(name, ch.units, ch.dims, ch.description, labels):
@@ -366,7 +396,8 @@ def _file_attrs(attrs: dict[str, Any], history: str) -> dict[str, Any]:
     """A result's global attributes (:meth:`SimulationResult._attrs`) with those of CF."""
     from auvtrack._version import __version__
 
-    cf_attrs = cf.global_attributes(__version__, str(attrs.get("integrator", "")), history)
+    start = cf.start_time_of(json.loads(str(attrs.get("scenario", "{}"))))
+    cf_attrs = cf.global_attributes(__version__, str(attrs.get("integrator", "")), history, start)
     return {**cf_attrs, **attrs}
 
 
@@ -454,6 +485,29 @@ class FileChannels(Mapping[str, Channel]):
 
     def __contains__(self, name: object) -> bool:
         return name in self.names  # without reading the channel (Mapping's default does)
+
+    def with_added(
+        self, extra: Mapping[str, Channel], coords: Mapping[str, list[str]]
+    ) -> FileChannels:
+        """The channels of this file and ``extra``, written into it after its own (on the
+        result's time dimension, in the layout of :func:`_file_variables`)."""
+        import netCDF4
+
+        labels = {**DIMS, **coords}
+        fvars = _file_variables({**{n: None for n in self.names}, **extra}, labels, skip=True)
+        with _writing(self.path), netCDF4.Dataset(self.path, "a") as nc:
+            n = int(nc.dimensions["time"].size)
+            rows = max(1, min(n, ResultWriter.MAX_ROWS))
+            for fv in fvars:
+                if fv.name in nc.variables:
+                    raise ValueError(f"channel {fv.channel!r}: the file has {fv.name!r} already")
+                data = np.asarray(extra[fv.channel].data)
+                if fv.component is not None:
+                    data = data[..., fv.component]
+                dims = ("time", *fv.dims)
+                attrs = {**fv.attrs, **_coordinates(dims)}
+                _variable(nc, fv.name, dims, data, attrs, (rows, *data.shape[1:]))
+        return FileChannels(self.path, [*self.names, *extra], owned=self.owned)
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.names)
@@ -738,10 +792,19 @@ class ResultWriter:
             raise RuntimeError("nothing was logged")
         for tdim in self.buffers:
             self._flush(tdim)
+        start = cf.start_time_of(json.loads(str(attrs.get("scenario", "{}"))))
         with _writing(self.path):  # HDF5 writes what it holds back when the file closes
+            if start is not None:  # the mission's start time: known only now
+                for tdim in self.buffers:
+                    own = None if tdim == "time" else self._owner(tdim)
+                    self.nc.variables[tdim].setncatts(cf.time_attributes(own, start))
             self.nc.setncatts(_file_attrs(attrs, _history()))
             self.nc.close()
         self.nc = None
+
+    def _owner(self, tdim: str) -> str:
+        """The channel whose own instants the time dimension ``tdim`` holds."""
+        return next(name for name, t in self.tdim.items() if t == tdim)
 
     def abort(self) -> None:
         """Close and delete the file (the run raised), even when closing fails (a full
@@ -832,10 +895,14 @@ def channel_dataset(ds: xr.Dataset) -> xr.Dataset:
 
 
 def _seconds(var: Any) -> np.ndarray:
-    """Instants of a time coordinate [s since the run's start], decoded or not."""
+    """Instants of a time coordinate [s since the run's start], decoded or not (decoded:
+    from the epoch of its ``units``, the mission's start time or :data:`cf.TIME_EPOCH`)."""
     values = np.asarray(var.values)
     if values.dtype.kind == "M":
-        return (values - np.datetime64(cf.TIME_EPOCH.replace(" ", "T"))) / np.timedelta64(1, "s")
+        units = str(var.encoding.get("units", var.attrs.get("units", cf.TIME_UNITS)))
+        epoch = units.split(" since ", 1)[1].strip() if " since " in units else cf.TIME_EPOCH
+        origin = np.datetime64(epoch.replace(" ", "T"), "ns")
+        return (values - origin) / np.timedelta64(1, "s")
     return values.astype(float)
 
 
