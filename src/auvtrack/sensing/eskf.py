@@ -600,13 +600,70 @@ def _updates_at(
 
 
 @njit(cache=True, error_model="numpy")
+def eskf_block(
+    params: np.ndarray, imu: np.ndarray, k0: int, k1: int, x: np.ndarray, p: np.ndarray,
+    bx: np.ndarray, bp: np.ndarray, mz: np.ndarray, maux: np.ndarray, mkind: np.ndarray,
+    mdeliver: np.ndarray, applicable: np.ndarray, first: np.ndarray, w0: int,
+    rollback: np.ndarray, skip: int, out_x: np.ndarray, out_p: np.ndarray, out0: int,
+    innov: np.ndarray, nis: np.ndarray, status: np.ndarray,
+) -> None:  # fmt: skip
+    """The filter over the IMU steps ``k0 <= k < k1``, its state (x, P) and its history
+    (bx, bp: ``history`` rows, step k at row k % history) carried in place between calls:
+    :func:`eskf_run` is one call over a whole record, the closed loop one call per sample
+    period (:mod:`auvtrack.sim.sensing_loop`); the steps, and so the bits, are the same
+    however the record is split.
+
+    Steps are global (0 at the record's start). ``imu`` holds the reading of step m at row
+    m % len(imu) for every step the call may replay; ``first`` is indexed by step - ``w0``
+    (the first step the readings given may be stamped at), ``rollback`` by k - k0; the
+    estimate after the updates of step k is written to row k // skip - ``out0`` of
+    ``out_x``, ``out_p`` when k % skip == 0. The other arguments are those of
+    :func:`eskf_run`."""
+    history = bx.shape[0]
+    n_imu = imu.shape[0]
+    q_diag = np.zeros(N_ERROR)
+    for i in range(3):
+        q_diag[3 + i] = params[P_NA2]
+        q_diag[6 + i] = params[P_NG2]
+        q_diag[9 + i] = params[P_QBA]
+        q_diag[12 + i] = params[P_QBG]
+    w1 = np.empty((N_ERROR, N_ERROR))
+    w2 = np.empty((N_ERROR, N_ERROR))
+    w3 = np.empty((N_ERROR, N_ERROR))
+    w4 = np.empty((N_ERROR, N_ERROR))
+    z_hat = np.empty(3)
+    h_mat = np.empty((3, N_ERROR))
+    r_mat = np.empty((3, 3))
+    y = np.empty(3)
+    dx = np.empty(N_ERROR)
+    for k in range(k0, k1):
+        if k > 0:
+            predict(x, p, imu[(k - 1) % n_imu], params, q_diag, w1, w2, w3, w4)
+        _save(x, p, bx, bp, k % history)
+        j = rollback[k - k0]
+        if j < k:
+            _load(x, p, bx, bp, j % history)
+            for m in range(j, k):
+                _updates_at(m - w0, k, x, p, imu[m % n_imu], params, mz, maux, mkind,
+                            mdeliver, applicable, first, innov, nis, status, z_hat, h_mat,
+                            r_mat, y, dx, w1, w2)  # fmt: skip
+                predict(x, p, imu[m % n_imu], params, q_diag, w1, w2, w3, w4)
+                _save(x, p, bx, bp, (m + 1) % history)
+        _updates_at(k - w0, k, x, p, imu[k % n_imu], params, mz, maux, mkind, mdeliver,
+                    applicable, first, innov, nis, status, z_hat, h_mat, r_mat, y, dx, w1,
+                    w2)  # fmt: skip
+        if k % skip == 0:
+            _save(x, p, out_x, out_p, k // skip - out0)
+
+
+@njit(cache=True, error_model="numpy")
 def eskf_run(
     params: np.ndarray, imu: np.ndarray, x0: np.ndarray, p0: np.ndarray, mz: np.ndarray,
     maux: np.ndarray, mkind: np.ndarray, mdeliver: np.ndarray, applicable: np.ndarray,
     first: np.ndarray, rollback: np.ndarray, history: int, skip: int, out_x: np.ndarray,
     out_p: np.ndarray, innov: np.ndarray, nis: np.ndarray, status: np.ndarray,
 ) -> None:  # fmt: skip
-    """The filter over an IMU record.
+    """The filter over an IMU record (:func:`eskf_block` over all its steps).
 
     Parameters
     ----------
@@ -638,48 +695,18 @@ def eskf_run(
     innov, nis, status : (M, 3) float, (M,) float, (M,) int
         Receive each applicable reading's innovation, NIS and status (ACCEPTED/REJECTED).
     """
-    n = imu.shape[0]
     x = np.empty(N_NOMINAL)
     p = np.empty((N_ERROR, N_ERROR))
-    bx = np.empty((history, N_NOMINAL))
-    bp = np.empty((history, N_ERROR, N_ERROR))
     for i in range(N_NOMINAL):
         x[i] = x0[i]
     for i in range(N_ERROR):
         for j in range(N_ERROR):
             p[i, j] = p0[i, j]
-    q_diag = np.zeros(N_ERROR)
-    for i in range(3):
-        q_diag[3 + i] = params[P_NA2]
-        q_diag[6 + i] = params[P_NG2]
-        q_diag[9 + i] = params[P_QBA]
-        q_diag[12 + i] = params[P_QBG]
-    w1 = np.empty((N_ERROR, N_ERROR))
-    w2 = np.empty((N_ERROR, N_ERROR))
-    w3 = np.empty((N_ERROR, N_ERROR))
-    w4 = np.empty((N_ERROR, N_ERROR))
-    z_hat = np.empty(3)
-    h_mat = np.empty((3, N_ERROR))
-    r_mat = np.empty((3, 3))
-    y = np.empty(3)
-    dx = np.empty(N_ERROR)
-    for k in range(n):
-        if k > 0:
-            predict(x, p, imu[k - 1], params, q_diag, w1, w2, w3, w4)
-        _save(x, p, bx, bp, k % history)
-        j = rollback[k]
-        if j < k:
-            _load(x, p, bx, bp, j % history)
-            for m in range(j, k):
-                _updates_at(m, k, x, p, imu[m], params, mz, maux, mkind, mdeliver, applicable,
-                            first, innov, nis, status, z_hat, h_mat, r_mat, y, dx, w1,
-                            w2)  # fmt: skip
-                predict(x, p, imu[m], params, q_diag, w1, w2, w3, w4)
-                _save(x, p, bx, bp, (m + 1) % history)
-        _updates_at(k, k, x, p, imu[k], params, mz, maux, mkind, mdeliver, applicable, first,
-                    innov, nis, status, z_hat, h_mat, r_mat, y, dx, w1, w2)  # fmt: skip
-        if k % skip == 0:
-            _save(x, p, out_x, out_p, k // skip)
+    bx = np.empty((history, N_NOMINAL))
+    bp = np.empty((history, N_ERROR, N_ERROR))
+    eskf_block(params, imu, 0, imu.shape[0], x, p, bx, bp, mz, maux, mkind, mdeliver,
+               applicable, first, 0, rollback, skip, out_x, out_p, 0, innov, nis,
+               status)  # fmt: skip
 
 
 # ------------------------------------------------------------------------- python side
