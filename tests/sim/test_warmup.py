@@ -19,7 +19,8 @@ from auvtrack.experiments.warmup import PARTS, compile_kernels
 _PROBE = r"""
 import json, sys
 from auvtrack.experiments.scenario import load_scenario, run_scenario
-from auvtrack.sim import integrators, loop, monitors, sampled, solver_abi
+from auvtrack.sensing import imu, online
+from auvtrack.sim import integrators, loop, monitors, sampled, sensing_loop, solver_abi
 variants = [
     ["duration=0.2"],
     ["duration=0.2", 'controller.kind="pid"'],
@@ -34,6 +35,9 @@ variants = [
      'actuators.mode="static"'],
     ["duration=0.2", 'actuators.allocation={ method = "constrained" }'],
     ["duration=0.2", 'actuators.allocation={ method = "constrained" }', "controller.rate_hz=50.0"],
+    ["duration=0.2", "controller.rate_hz=25.0",
+     'sensing={ sensors = ["stim300", "workhorse-600", "ms5837-30ba", "hmr3200", '
+     '"evologics-s2cr-18-34", "neo-m8n"], seabed_depth = 60.0 }'],
 ]
 for v in variants:
     spec, _ = load_scenario("paper-case-study", v)
@@ -51,6 +55,11 @@ kernels = {
     "segment": sampled.segment,
     "law_sample": sampled.law_sample,
     "run_segments": sampled.run_segments,
+    "law_sample_at": sampled.law_sample_at,
+    "truth_at": sensing_loop.truth_at,
+    "imu_run": imu.imu_run,
+    "advance_kernel": online.advance_kernel,
+    "estimate_kernel": online.estimate_kernel,
 }
 out = {}
 for name, k in kernels.items():

@@ -169,6 +169,34 @@ class ControllerSetup:
 
 
 @dataclass
+class Estimate:
+    """The state estimator's output at a sample instant (a run with ``[sensing]`` and an
+    estimator; docs/estimation.md, "In the closed loop"). Read-only views the engine
+    refills: copy what you keep.
+
+    Attributes
+    ----------
+    t : float
+        The IMU instant the estimate is of (the last at or before the sample instant) [s].
+    eta_n : (6,) ndarray
+        Estimated pose of the body origin O [NED m, rad].
+    nu_b : (6,) ndarray
+        Estimated body velocity relative to the water (over ground less the current the
+        controller knows) and angular rate [m/s, rad/s].
+    nominal : (16,) ndarray
+        The filter's nominal state of the IMU's origin (``auvtrack.sensing.eskf.NOMINAL_NAMES``).
+    cov : (15, 15) ndarray
+        Its error covariance (``ERROR_NAMES``: dp, dv, dtheta, db_a, db_g).
+    """
+
+    t: float
+    eta_n: np.ndarray
+    nu_b: np.ndarray
+    nominal: np.ndarray
+    cov: np.ndarray
+
+
+@dataclass
 class Measurement:
     """What a sampled controller may read at a sample instant. The arrays are read-only views
     on buffers the engine refills before each call: copy what you keep.
@@ -196,6 +224,14 @@ class Measurement:
         down to the thrust limits.
     voltage_saturated : (n_thrusters,) ndarray
         1.0 where a thruster's armature voltage is saturated (full thruster dynamics), else 0.
+    estimate : Estimate or None
+        With ``[sensing]`` and an estimator: its output (and then, with
+        ``controller_reads = "estimate"``, ``eta_n`` and ``nu_b`` above are its ``eta_n``
+        and ``nu_b``, not the truth).
+    readings : mapping
+        With ``[sensing]``: by sensor name, the readings its last sample period brought (the
+        fields of its record, ``t`` and ``t_delivered`` included; a reading is for the
+        controller once ``t_delivered`` <= t).
     """
 
     t: float
@@ -209,6 +245,8 @@ class Measurement:
     f_thr: np.ndarray
     alloc_scale: float
     voltage_saturated: np.ndarray
+    estimate: Estimate | None = None
+    readings: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ from auvtrack.io.config import (
     shipped_files,
     validate,
 )
+from auvtrack.sensing.setup import SensingSpec
 
 Vec6 = tuple[float, float, float, float, float, float]
 
@@ -349,6 +350,9 @@ class ScenarioSpec(Frozen):
     integrator: IntegratorSpec = IntegratorSpec()
     output: OutputSpec = OutputSpec()
     checks: ChecksSpec = ChecksSpec()
+    #: sensors, the estimator and what the controller reads (docs/estimation.md, "In the
+    #: closed loop"); none: the controller reads the exact state
+    sensing: SensingSpec | None = None
 
     @model_validator(mode="before")
     @classmethod
@@ -674,6 +678,12 @@ def read_scenario_file(path: Path) -> dict[str, Any]:
             node = node.get(k) if isinstance(node, dict) else None
         if isinstance(node, dict) and isinstance(node.get(keys[-1]), str):
             node[keys[-1]] = relative_to_file(node[keys[-1]], path, folder)
+    sensing = data.get("sensing")
+    if isinstance(sensing, dict) and isinstance(sensing.get("sensors"), list):
+        sensing["sensors"] = [
+            relative_to_file(v, path, "sensors") if isinstance(v, str) else v
+            for v in sensing["sensors"]
+        ]
     ctrl = data.get("controller")
     if isinstance(ctrl, dict) and isinstance(ctrl.get("object"), str):
         file_part, sep, cls = ctrl["object"].rpartition(":")
@@ -900,6 +910,9 @@ def build(spec: ScenarioSpec) -> dict[str, Any]:
             # a duration shorter than the mission runs its beginning: a fault after it is
             # not reached (not an error, like the mission's own events)
             "faults": tuple(f for f in spec.faults if f.time <= run_end),
+            # sensor files named relative to the scenario are absolute already
+            # (read_scenario_file)
+            "sensing": spec.sensing,
         },
     }
 

@@ -17,7 +17,10 @@ kernel of the loop:
   sampled at 100 Hz (about 11 s once ``rk4_run`` is cached);
 - ``constrained``: the constrained allocator's C function
   (:mod:`auvtrack.sim.solver_abi`; the loop calls it through its address, so the loop's
-  kernels are the ones above), by the case study with that allocation.
+  kernels are the ones above), by the case study with that allocation;
+- ``sensing``: the sensor kernels, the filter's block and the estimate
+  (:mod:`auvtrack.sim.sensing_loop`), by the sampled case study on every shipped kind of
+  sensor (every sensor samples at t0, so a short run reaches each).
 
 Every kernel has one signature for all scenarios (the context's layout does not depend on
 the controller, the actuators or the attitude), so the cache serves every run after it
@@ -47,6 +50,12 @@ PARTS: dict[str, list[str]] = {
     "engine": ["duration=0.05"],
     "sampled": ["duration=0.05", "controller.rate_hz=100.0"],
     "constrained": ["duration=0.05", 'actuators.allocation={ method = "constrained" }'],
+    "sensing": [
+        "duration=0.05",
+        "controller.rate_hz=100.0",
+        'sensing={ sensors = ["stim300", "workhorse-600", "ms5837-30ba", "hmr3200", '
+        '"evologics-s2cr-18-34", "neo-m8n"], seabed_depth = 60.0 }',
+    ],
 }
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -31,10 +32,11 @@ from auvtrack.control.base import (
     PythonController,
     Sampled,
 )
-from auvtrack.dynamics.environment import Current, Wrench
+from auvtrack.dynamics.environment import Current, Wrench, current_at
 from auvtrack.dynamics.kinematics import jacobian_inv, quaternion_from_euler
 from auvtrack.dynamics.vehicle import Vehicle
 from auvtrack.errors import ConfigError
+from auvtrack.sensing.setup import SensingSpec
 from auvtrack.sim.actuation import allocation_work
 from auvtrack.sim.integrators import (
     RK4,
@@ -59,6 +61,7 @@ from auvtrack.sim.loop import (
 )
 from auvtrack.sim.result import DIMS
 from auvtrack.sim.sampled import SampledDriver
+from auvtrack.sim.sensing_loop import SensingSuite
 
 #: Default margin to theta = +-90 deg within which Euler-angle kinematics stop the run [rad].
 PITCH_MARGIN = math.radians(5.0)
@@ -241,6 +244,8 @@ class ClosedLoop:
         seed: int = 0,
         t0: float = 0.0,
         faults: tuple[ThrusterFault, ...] | list[ThrusterFault] = (),
+        sensing: SensingSpec | None = None,
+        sensing_base: Path | None = None,
     ) -> ClosedLoop:
         """Resolve and check a run's parts (the parameters of
         :func:`auvtrack.sim.engine.simulate`); ConfigError naming the key otherwise.
@@ -248,7 +253,11 @@ class ClosedLoop:
         ``faults``: physical thruster faults (:class:`ThrusterFault`) added to the
         mission's ``thruster_fault`` events; each names an existing thruster and an instant
         in [t0, t_end], and no two of one thruster share an instant (ConfigError naming
-        ``faults[i]`` or the mission's ``events[i]``)."""
+        ``faults[i]`` or the mission's ``events[i]``).
+
+        ``sensing``: the run's sensors and estimator (:class:`SensingSpec`; relative sensor
+        paths against ``sensing_base``); they need a sampled controller (``rate_hz``) and
+        Euler attitude."""
         digital = controller
         sampled_law = controller if isinstance(controller, Sampled) else None
         if sampled_law is not None:
@@ -456,6 +465,32 @@ class ClosedLoop:
                 max(1, math.ceil(duration / integ.dt - 1e-9)),
                 seed,
                 np.zeros(0) if actuators is None else actuators.f_max,
+            )
+        if sensing is not None:
+            if driver is None:
+                raise ConfigError(
+                    "sensors and an estimator need a sampled controller: give controller.rate_hz"
+                    " (the estimate is read at its sample instants)",
+                    key="sensing",
+                )
+            if attitude != "euler":
+                raise ConfigError(
+                    "sensing is built for the Euler-angle plant; use attitude = 'euler'",
+                    key="attitude",
+                    value=attitude,
+                )
+            known = None
+            if getattr(controller, "known_current", False):
+                grid, values = ctx.current_grid, ctx.current_values
+
+                def known(t: float) -> np.ndarray:
+                    out = np.empty(3)
+                    current_at(t, grid, values, out)
+                    return out
+
+            assert not isinstance(integ, ScipyReference)  # a sampled controller refuses it
+            driver.attach(
+                SensingSuite(sensing, t0, t_end, integ.dt, driver.m, seed, known, sensing_base)
             )
         if law is not None:
             x0 = np.concatenate([eta0, nu0, law.initial_state()])

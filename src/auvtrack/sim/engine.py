@@ -147,6 +147,8 @@ def simulate(
     progress_every: float = 10.0,
     stream: str | Path | None = None,
     faults: Any = (),
+    sensing: Any = None,
+    sensing_base: Any = None,
 ) -> SimulationResult:
     """Simulate the vehicle (paper eqs. (1)-(2)) under a given thrust wrench.
 
@@ -204,6 +206,10 @@ def simulate(
     faults : sequence of ThrusterFault, optional
         Physical thruster faults (:mod:`auvtrack.actuators.faults`, docs/faults.md), added
         to a Mission's ``thruster_fault`` events; they need thrusters (``actuators``).
+    sensing : SensingSpec, optional
+        Sensors and an estimator (:class:`auvtrack.sensing.setup.SensingSpec`,
+        docs/estimation.md, "In the closed loop"); they need a sampled controller.
+        ``sensing_base``: the folder relative sensor files are read against.
 
     Returns
     -------
@@ -230,6 +236,8 @@ def simulate(
         seed=seed,
         t0=t0,
         faults=tuple(faults),
+        sensing=sensing,
+        sensing_base=sensing_base,
     )
     return run_loop(
         loop,
@@ -287,6 +295,8 @@ def run_loop(
         coords.update(law.coords())
     if driver is not None:
         coords["dof"] = ["surge", "sway", "heave", "roll", "pitch", "yaw"]
+        if driver.sensing is not None:
+            coords.update(driver.sensing.coords())
     gains = law_fields.get("gains") if ctrl_kind == SPEED_GRADIENT else None
     monitor_s = [0.0]
 
@@ -388,13 +398,17 @@ def run_loop(
             if driver is not None:
                 work = rk4_workspace(x0.shape[0], 0 if chain is None else chain.n)
                 n_log_seen = [0]
-                law_period = driver.ctrl.period if driver.law else 0.0
+                # a compiled law reading the estimate is evaluated after the estimator, in
+                # the driver's callback (SampledDriver._sense), not in the segment
+                law_period = driver.ctrl.period if driver.law and not driver.reads_estimate else 0.0
+                sensing_args = driver.sensing_arrays(x0.shape[0])
 
                 seg = entry_point(
                     segment,
                     (
                         work[0], t0, dt, 0, 0, n_steps, t_end, breaks, log_every, ctx, t_buf,
                         x_buf, chain_sub, hist, etd, counts, work, True, driver.buf, law_period,
+                        *sensing_args,
                     ),
                 )
 
@@ -410,13 +424,17 @@ def run_loop(
                     return seg(
                         x, t0, dt, begin, end, n_steps, t_end, breaks, log_every, ctx, tb, xb,
                         chain_sub, hist, etd, counts, work, measure, meas, law_period,
+                        *sensing_args,
                     )
 
                 def flush(
                     tl: np.ndarray, xl: np.ndarray, hl: np.ndarray, cl: dict[str, np.ndarray],
                     st: int,
                 ) -> None:
-                    joined.add(*monitors(tl, xl, n_log_seen[0], st, hl, cl))
+                    t_c, chans = monitors(tl, xl, n_log_seen[0], st, hl, cl)
+                    if driver.sensing is not None:
+                        chans.update(driver.sensing.flush_channels())
+                    joined.add(t_c, chans)
                     n_log_seen[0] += tl.shape[0]
 
                 w0 = _time.perf_counter()
@@ -521,6 +539,8 @@ def run_loop(
                 controller_samples=driver.n_samples,
                 controller_update_s=driver.callback_s,
             )
+            if driver.sensing is not None:
+                solver["sensing"] = driver.sensing.summary()
         solver["verified_accuracy"] = VERIFIED_ACCURACY[key]
 
         message = _status_message(status, t_stop, bad, list(loop.state_names), pitch_margin)

@@ -66,6 +66,7 @@ from auvtrack.sim.loop import (
     U_OFFSET,
     control_signals,
 )
+from auvtrack.sim.sensing_loop import SensingSuite, sensed_segment
 
 #: Status of a run stopped by its Python controller (raised, or returned a bad command).
 CONTROLLER_FAILED = "controller_failed"
@@ -118,6 +119,38 @@ def law_sample(
 
 
 @njit(cache=True)
+def law_sample_at(
+    t: float, x: np.ndarray, est: np.ndarray, ctx: Any, period: float, scratch: np.ndarray,
+    meas: np.ndarray, xl: np.ndarray,
+) -> None:  # fmt: skip
+    """:func:`law_sample` with the law reading the estimate: its state advances in ``x``
+    as there (projected as there), then the law is evaluated at (t, xl), xl = x with the
+    pose and velocity
+    replaced by ``est`` (12,) (the filter's eta_n, nu_b; :mod:`auvtrack.sim.sensing_loop`).
+    Called from Python at each sample instant, after the estimator."""
+    flags = ctx.flags
+    nc = flags[F_N_CTRL]
+    base = meas.shape[0] - 6 - nc
+    for i in range(nc):
+        x[U_OFFSET + i] += period * meas[base + 6 + i]
+    robust = ctx.gains
+    if robust[7][R_PROJECTION] != 0.0:
+        project_matrices(x[U_OFFSET : U_OFFSET + nc], robust[6], robust[8])
+    for i in range(x.shape[0]):
+        xl[i] = x[i]
+    for i in range(12):
+        xl[i] = est[i]
+    flags[F_SAMPLED] = 0
+    control_signals(t, t, xl, ctx, scratch)
+    flags[F_SAMPLED] = 1
+    sig = ctx.signals
+    for i in range(6):
+        meas[base + i] = sig[SIG_TAU_CMD + i]
+    for i in range(nc):
+        meas[base + 6 + i] = scratch[U_OFFSET + i]
+
+
+@njit(cache=True)
 def segment(
     x0: np.ndarray,
     t0: float,
@@ -139,17 +172,34 @@ def segment(
     measure: bool,
     meas: np.ndarray,
     law_period: float,
+    inst: np.ndarray,
+    sp: np.ndarray,
+    tbuf: np.ndarray,
+    knots: np.ndarray,
+    kt: np.ndarray,
+    sw: np.ndarray,
 ) -> tuple[int, int, float, int, int]:
     """One segment between sampled instants: :func:`~auvtrack.sim.integrators.rk4_run` for
     the grid steps ``begin <= k < end``, then (``measure``) the measurement at the segment's
     end into ``meas`` (layout ``M_*``): the state, the reference and its two derivatives, and
     the loop's signals under the command held over the segment (the left limits at the
     sample instant); with ``law_period`` > 0 (a sampled compiled law) then
-    :func:`law_sample`. One compiled call per segment: the context is unboxed once."""
-    st, n_new, t_stop, bad, sub = rk4_run(
-        x0, t0, dt, begin, end, n_steps, t_final, breaks, log_every, ctx, t_log, x_log,
-        chain_substeps, hist, etd, counts, work,
-    )
+    :func:`law_sample`. One compiled call per segment: the context is unboxed once.
+
+    With sensor instants (``inst`` not empty) the steps are those of
+    :func:`~auvtrack.sim.sensing_loop.sensed_segment`, which also takes the truth at the
+    instants inside the segment into ``tbuf`` (``sp``, ``knots``, ``kt``, ``sw``: its
+    arguments)."""
+    if inst.shape[0] > 0:
+        st, n_new, t_stop, bad, sub = sensed_segment(
+            x0, t0, dt, begin, end, n_steps, t_final, breaks, log_every, ctx, t_log, x_log,
+            chain_substeps, hist, etd, counts, work, inst, sp, tbuf, knots, kt, sw,
+        )
+    else:
+        st, n_new, t_stop, bad, sub = rk4_run(
+            x0, t0, dt, begin, end, n_steps, t_final, breaks, log_every, ctx, t_log, x_log,
+            chain_substeps, hist, etd, counts, work,
+        )
     if st == OK and measure:
         x = work[0]
         t = t_final if end == n_steps else t0 + end * dt
@@ -258,6 +308,12 @@ def run_segments(
     progress_every: int,
     progress_on: bool,
     callback: Any,
+    inst: np.ndarray,
+    sp: np.ndarray,
+    tbuf: np.ndarray,
+    knots: np.ndarray,
+    kt: np.ndarray,
+    sw: np.ndarray,
 ) -> int:
     """The loop of :func:`drive_per_segment` in compiled code: segment after segment
     (:func:`segment`, on the state ``work[0]``), calling ``callback(step)`` at every
@@ -309,6 +365,7 @@ def run_segments(
         status, n_new, t_s, bad, sub = segment(
             x, t0, dt, b, end, n_steps, t_final, breaks, log_every, ctx, t_acc[n_acc:],
             x_acc[n_acc:], chain_substeps, hist, etd, counts, work, measure, meas, law_period,
+            inst, sp, tbuf, knots, kt, sw,
         )
         t_stop[0] = t_s
         substeps += sub
@@ -507,6 +564,66 @@ class SampledDriver:
         self.n_samples = 0
         self.failure: str | None = None
         self.error: BaseException | None = None  # raised in the callback, not the user's
+        # sensors and the estimator (set by the assembly; auvtrack.sim.sensing_loop)
+        self.sensing: SensingSuite | None = None
+        self.x: np.ndarray | None = None  # the engine's state while it drives
+        self._est = np.zeros(12)
+        self._law_at: Any = None
+        self._xl: np.ndarray | None = None
+        self._scratch: np.ndarray | None = None
+
+    def attach(self, sensing: SensingSuite) -> None:
+        """Sense and estimate at every sample instant, before the controller's update
+        (closed-loop.md's order: sensors, estimator, controller, hold)."""
+        self.sensing = sensing
+        self.meas.readings = sensing.last
+
+    @property
+    def reads_estimate(self) -> bool:
+        """Whether the controller reads the filter's estimate instead of the truth."""
+        return self.sensing is not None and self.sensing.spec.controller_reads == "estimate"
+
+    def sensing_arrays(self, n: int) -> tuple[np.ndarray, ...]:
+        """The sensing arguments of :func:`segment` for a state of n: the instants, the
+        pointer, the truth buffer, the knots (a segment's steps + 2 rows), their instants
+        and the scratch (empty arrays when nothing is sensed)."""
+        su = self.sensing
+        if su is None:
+            return (np.zeros(0), np.zeros(2, dtype=np.int64), np.zeros((1, 1)),
+                    np.zeros((1, n)), np.zeros(1), np.zeros((4, n)))  # fmt: skip
+        steps = max(b - a for a, b in itertools.pairwise(self.boundaries()))
+        return (su.inst, su.sp, su.tbuf, np.zeros((steps + 2, n)), np.zeros(steps + 2),
+                np.zeros((4, n)))  # fmt: skip
+
+    def _sense(self, t: float, x: np.ndarray) -> None:
+        """The sensors and the filter to t; with the estimate read, the measurement's pose
+        and velocity become the estimate's, and a compiled law is evaluated on it."""
+        su = self.sensing
+        assert su is not None
+        w0 = time.perf_counter()
+        su.consume()
+        if self.reads_estimate:
+            b = self.buf
+            b[M_ETA : M_ETA + 6] = su.eta_hat
+            b[M_NU : M_NU + 6] = su.nu_hat
+            if self.law:
+                self._est[0:6], self._est[6:12] = su.eta_hat, su.nu_hat
+                if self._xl is None:
+                    self._xl = np.empty(x.shape[0])
+                    self._scratch = np.empty(x.shape[0])
+                    args = (t, x, self._est, self.ctx, self.ctrl.period, self._scratch, b,
+                            self._xl)  # fmt: skip
+                    self._law_at = entry_point(law_sample_at, args)
+                self._law_at(t, x, self._est, self.ctx, self.ctrl.period, self._scratch, b,
+                             self._xl)  # fmt: skip
+        su.wall_s += time.perf_counter() - w0
+
+    def finish(self) -> None:
+        """At the run's end: the sensor instants after the last sample."""
+        if self.sensing is not None:
+            w0 = time.perf_counter()
+            self.sensing.finish()
+            self.sensing.wall_s += time.perf_counter() - w0
 
     # ------------------------------------------------------------------------------------
     def boundaries(self) -> list[int]:
@@ -531,7 +648,11 @@ class SampledDriver:
         b[M_ETA_R : M_ETA_R + 6] = eta_r
         b[M_DETA_R : M_DETA_R + 6] = deta_r
         b[M_DDETA_R : M_DDETA_R + 6] = ddeta_r
-        if self.law:
+        if self.sensing is not None:
+            self.sensing.start(x0, self.ctx)
+            self.meas.estimate = self.sensing.estimate_view()
+            self._sense(self.t0, x0)
+        if self.law and not self.reads_estimate:
             law_sample(self.t0, x0, self.ctx, self.ctrl.period, np.empty(x0.shape[0]), b)
         self.update(0)
 
@@ -587,6 +708,9 @@ class SampledDriver:
         """At a sample instant, the measurement in ``buf`` taken: call ``update``, hold its
         command (no delay) or queue it. False when the controller failed (``failure``)."""
         t = self.t0 + step * self.dt
+        if step and self.sensing is not None:
+            assert self.x is not None
+            self._sense(t, self.x)
         self.meas.t = t
         self.meas.alloc_scale = float(self.buf[M_SCALE]) if step else 1.0
         w0 = time.perf_counter()
@@ -747,7 +871,7 @@ def drive(
     if COMPILED_DRIVER and driver.failure is None:
         n = x0.shape[0]
         args = run_segment(work[0], -1, -1, np.empty(0), np.empty((0, n)), False, _CAPTURE)
-        if isinstance(args, tuple) and len(args) == 20:
+        if isinstance(args, tuple) and len(args) == 26:
             return drive_compiled(
                 driver, x0, args, work, hist, log_every, chunk_logs, flush, progress, t_end
             )
@@ -800,7 +924,7 @@ def drive_compiled(
     # measurement buffer in seg_args are those of drive()'s asking call
     (
         _, t0, dt, _, _, n_steps, t_final, breaks, _, ctx, _, _, chain_substeps, _, etd,
-        counts, _, _, _, law_period,
+        counts, _, _, _, law_period, inst, sp, tbuf, knots, kt, sw,
     ) = seg_args
     meas = driver.buf
     bounds = np.array(driver.boundaries(), dtype=np.int64)
@@ -819,8 +943,10 @@ def drive_compiled(
     args = (
         t0, dt, n_steps, t_final, breaks, log_every, ctx, chain_substeps, hist, etd, counts,
         work, meas, law_period, bounds, driver.m, t_acc, x_acc, held_acc, gen_acc, driver.gen,
-        state, t_stop, chunk_logs, every, progress is not None, callback,
+        state, t_stop, chunk_logs, every, progress is not None, callback, inst, sp, tbuf,
+        knots, kt, sw,
     )
+    driver.x = work[0]
     kernel = entry_point(run_segments, args)
 
     def emit(upto: int) -> None:
@@ -848,6 +974,7 @@ def drive_compiled(
             progress(float(t_stop[0]), t_end)
         else:
             break
+    driver.finish()
     emit(int(state[S_N_ACC]))
     return (
         int(state[S_STATUS]), int(state[S_N_LOG]), float(t_stop[0]), int(state[S_BAD]),
@@ -890,6 +1017,7 @@ def drive_per_segment(
     ch_acc: dict[str, np.ndarray] = {}
     x = work[0]
     x[:] = x0
+    driver.x = x
     status, n_log, t_stop, bad, substeps = OK, 0, driver.t0, -1, 0
     n_acc, pending = 0, False
     every = max(1, len(bounds) // 100)
@@ -914,6 +1042,7 @@ def drive_per_segment(
     if driver.failure is not None:  # the controller failed at t0: the start alone
         t_acc[0], x_acc[0] = driver.t0, x0
         record(0, 1)
+        driver.finish()
         emit(1)
         return status, 1, driver.t0, bad, 0
     for i, b in enumerate(bounds[:-1]):
@@ -951,5 +1080,6 @@ def drive_per_segment(
             break
         if progress is not None and (i % every == 0 or end == driver.n_steps):
             progress(t_stop, t_end)
+    driver.finish()
     emit(n_acc)
     return status, n_log, t_stop, bad, substeps
