@@ -305,6 +305,49 @@ def _faults_html(att: dict[str, Any]) -> str:
     return "\n".join(parts)
 
 
+def _estimation_html(ds: Any, solver: dict[str, Any]) -> str:
+    """The filter against the truth (docs/estimation.md, "In the closed loop"): per
+    error-state block the RMS error and the share of samples within 3 sigma on every
+    axis; the time-averaged NEES against the 95 % bounds of its chi-square(15 N) / N law;
+    the aiding readings by status."""
+    from scipy.stats import chi2
+
+    from auvtrack.plots.run import ESTIMATE_BLOCKS
+
+    err = np.asarray(ds["est_error"].values, dtype=float)
+    sig = np.asarray(ds["est_sigma"].values, dtype=float)
+    nees = np.asarray(ds["est_nees"].values, dtype=float)
+    ok = np.all(np.isfinite(err), axis=1) & np.all(np.isfinite(sig), axis=1)
+    rows = []
+    for label, cols, unit, k in ESTIMATE_BLOCKS:
+        e, s = err[ok, cols], sig[ok, cols]
+        rms = float(np.sqrt(np.mean(np.sum(e**2, axis=1)))) * k if e.size else math.nan
+        inside = float(np.mean(np.all(np.abs(e) <= 3.0 * s, axis=1))) if e.size else math.nan
+        rows.append((f"{label} [{unit}]", rms, 100.0 * inside))
+    parts = [table(["error-state block", "RMS error", "samples within 3 sigma [%]"], rows,
+                   numeric=(1, 2))]  # fmt: skip
+    good = nees[np.isfinite(nees)]
+    n = good.size
+    if n:
+        lo, hi = chi2.ppf([0.025, 0.975], 15 * n) / n
+        mean = float(np.mean(good))
+        verdict = ("consistent" if lo <= mean <= hi else
+                   "overconfident (errors larger than its covariance says)" if mean > hi else
+                   "conservative (errors smaller than its covariance says)")  # fmt: skip
+        parts.append(
+            f"<p>Time-averaged NEES {mean:.4g} over {n} estimates; a consistent filter's "
+            f"lies in [{lo:.4g}, {hi:.4g}] with 95 % probability (independent samples): "
+            f"<b>{esc(verdict)}</b>.</p>"
+        )
+    updates = (solver.get("sensing") or {}).get("updates") or {}
+    if updates:
+        names = ["accepted", "rejected", "late", "invalid", "outside"]
+        parts.append(table(["aiding", *names],
+                           [(k, *(v.get(s, 0) for s in names)) for k, v in updates.items()],
+                           numeric=range(1, 6)))  # fmt: skip
+    return "\n".join(parts)
+
+
 def _solver_html(solver: dict[str, Any]) -> str:
     if not solver:
         return '<p class="note">The result records no solver description.</p>'
@@ -422,6 +465,9 @@ def render_report(
         if run.solver.get("attainable"):
             body.append("<h3>Thruster faults and the attainable wrench</h3>")
             body.append(_faults_html(run.solver["attainable"]))
+        if "est_error" in ds:
+            body.append("<h3>State estimation</h3>")
+            body.append(_estimation_html(ds, run.solver))
         body.append("<h3>Lyapunov function V and cost Q between events</h3>")
         body.append(_segments_html(m, "V", m.v_segments))
         body.append(_segments_html(m, "Q", m.q_segments))

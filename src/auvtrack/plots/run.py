@@ -876,6 +876,53 @@ def adaptation_figure(ds: xr.Dataset, manifest: dict[str, Any] | None = None) ->
 FigureFunction = Callable[[xr.Dataset, dict[str, Any] | None], Figure]
 
 #: (name, title, function) of every figure of a run, in report order.
+def _own_time(ds: xr.Dataset, name: str) -> np.ndarray:
+    """The instants of a channel with its own time dimension (its first)."""
+    return np.asarray(ds[ds[name].dims[0]].values, dtype=float)
+
+
+#: Error-state blocks of the estimation figure and report: name, columns, unit, factor.
+ESTIMATE_BLOCKS = (
+    ("position", slice(0, 3), "m", 1.0),
+    ("velocity", slice(3, 6), "m/s", 1.0),
+    ("attitude", slice(6, 9), "deg", 180.0 / math.pi),
+    ("accelerometer bias", slice(9, 12), "m/s^2", 1.0),
+    ("gyro bias", slice(12, 15), "deg/h", 180.0 / math.pi * 3600.0),
+)
+
+
+def estimation_figure(ds: xr.Dataset, manifest: dict[str, Any] | None = None) -> Figure:
+    """The filter's error against the truth with its 3-sigma bounds (position, velocity,
+    attitude) and the NEES with the 95 % bounds of one sample of chi-square(15)
+    (docs/estimation.md, "In the closed loop")."""
+    _require(ds, "est_error", "est_sigma", "est_nees")
+    from scipy.stats import chi2
+
+    t = _own_time(ds, "est_error")
+    err, sig = _values(ds, "est_error"), _values(ds, "est_sigma")
+    nees = _values(ds, "est_nees")
+    fig = _figure(10.0, 9.0)
+    axes = fig.subplots(4, 1, sharex=True)
+    colours = ("C0", "C1", "C2")
+    for ax, (label, cols, unit, k) in zip(axes[:3], ESTIMATE_BLOCKS[:3], strict=True):
+        for j, c in zip(range(cols.start, cols.stop), colours, strict=True):
+            ax.plot(t, k * err[:, j], color=c, lw=0.8, label="xyz"[j - cols.start])
+            ax.plot(t, 3.0 * k * sig[:, j], color=c, lw=0.6, ls="--")
+            ax.plot(t, -3.0 * k * sig[:, j], color=c, lw=0.6, ls="--")
+        ax.set_ylabel(f"{label} error [{unit}]")
+        ax.legend(loc="upper right", fontsize="small", ncol=3)
+    lo, hi = chi2.ppf([0.025, 0.975], 15)
+    axes[3].semilogy(t, nees, lw=0.6, color="C3", label="NEES")
+    axes[3].axhline(15.0, color="k", lw=0.8, label="15 (its mean when consistent)")
+    axes[3].axhspan(lo, hi, color="0.85", label="95 % of one chi-square(15) sample")
+    axes[3].set_ylabel("NEES [-]")
+    axes[3].set_xlabel("t [s]")
+    axes[3].legend(loc="upper right", fontsize="small")
+    axes[0].set_title("Estimate minus truth (solid) and +-3 sigma of the filter (dashed)")
+    fig.tight_layout()
+    return fig
+
+
 FIGURES: tuple[tuple[str, str, FigureFunction], ...] = (
     ("path_3d", "Reference and actual path (cf. paper Fig. 2)", path_figure),
     ("x_pitch", "Tracking in x and pitch around the events (cf. paper Fig. 3)", x_pitch_figure),
@@ -935,7 +982,11 @@ def run_figures(ds: xr.Dataset, manifest: dict[str, Any] | None = None) -> list[
     list of RunFigure
     """
     out = []
-    for name, title, func in FIGURES:
+    extra: tuple[tuple[str, str, FigureFunction], ...] = ()
+    if "est_error" in ds:  # a run with sensors and the filter
+        extra = (("estimation", "The filter's estimate against the truth, and its NEES",
+                  estimation_figure),)  # fmt: skip
+    for name, title, func in (*FIGURES, *extra):
         try:
             out.append(RunFigure(name, title, func(ds, manifest)))
         except ChannelMissing as exc:
