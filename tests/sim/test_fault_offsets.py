@@ -129,7 +129,7 @@ def test_fault_table_holds_each_offset_from_its_instant() -> None:
         ThrusterFault(time=0.8, thruster=1, kind="recover"),
         ThrusterFault(time=0.8, thruster=0, kind="stuck", thrust=7.0),
     ]
-    times, gain, offset = fault_table(
+    times, gain, offset, _ = fault_table(
         faults, [f"faults[{i}]" for i in range(5)], [None] * 5, 2, 0.0, 1.0
     )
     assert np.array_equal(times, [0.2, 0.5, 0.8])

@@ -378,7 +378,7 @@ def test_fault_table_holds_each_gain_from_its_instant() -> None:
         ThrusterFault(time=0.5, thruster=0, kind="recover"),
         ThrusterFault(time=0.8, thruster=1, kind="efficiency", efficiency=0.9),
     ]
-    times, gain, offset = fault_table(
+    times, gain, offset, _ = fault_table(
         faults, [f"faults[{i}]" for i in range(4)], [None] * 4, 3, 0.0, 1.0
     )
     assert np.array_equal(times, [0.2, 0.5, 0.8])

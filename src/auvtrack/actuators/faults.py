@@ -29,11 +29,12 @@ the run, no two faults of one thruster at one instant) with a
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from auvtrack.errors import ConfigError
 from auvtrack.io.config import Frozen
@@ -69,6 +70,9 @@ class ThrusterFault(Frozen):
     thrust : float, optional
         The offset c [N] of a ``stuck`` or ``bias`` fault (required there, and only there),
         |thrust| <= the thruster's limit f_max (checked against the run).
+    ramp : float
+        ``efficiency`` only: the gain goes linearly from the one in force at ``time`` to
+        ``efficiency`` over ``ramp`` seconds (fouling), >= 0; 0 (the default): a step.
     """
 
     time: float = Field(allow_inf_nan=False)
@@ -76,6 +80,7 @@ class ThrusterFault(Frozen):
     kind: Literal["off", "efficiency", "stuck", "bias", "recover"]
     efficiency: float | None = Field(default=None, ge=0.0, le=1.0, allow_inf_nan=False)
     thrust: float | None = Field(default=None, allow_inf_nan=False)
+    ramp: float = Field(default=0.0, ge=0.0, allow_inf_nan=False)
 
     def gain(self, k_prev: float = 1.0) -> float:
         """The gain k this fault sets, ``k_prev`` the one in force before it (kept by
@@ -96,11 +101,18 @@ class ThrusterFault(Frozen):
             return float(self.thrust)
         return 0.0
 
+    @property
+    def end(self) -> float:
+        """The instant [s] from which the fault's new state holds in full: ``time`` for a
+        step, ``time + ramp`` for a ramp."""
+        return self.time + self.ramp
+
     def describe(self) -> str:
         """A short label: ``thruster 2 off``, ``thruster 0 at 50 % efficiency``,
         ``thruster 1 stuck at 150 N``, ``thruster 3 biased by -20 N``."""
         if self.kind == "efficiency":
-            return f"thruster {self.thruster} at {100.0 * self.gain():g} % efficiency"
+            over = f" over {self.ramp:g} s" if self.ramp > 0.0 else ""
+            return f"thruster {self.thruster} at {100.0 * self.gain():g} % efficiency{over}"
         if self.kind == "stuck":
             return f"thruster {self.thruster} stuck at {self.offset():g} N"
         if self.kind == "bias":
@@ -145,6 +157,14 @@ def check_fault(
             value=fault.thrust,
             has_value=fault.thrust is not None,
         )
+    if fault.ramp != 0.0 and fault.kind != "efficiency":
+        raise ConfigError(
+            f"'ramp' applies only to kind 'efficiency' (a gain that fouls over time), not "
+            f"{fault.kind!r}",
+            file=file,
+            key=f"{key}.ramp",
+            value=fault.ramp,
+        )
     if n_thrusters is not None and not fault.thruster < n_thrusters:
         where = (
             "the run has no thrusters (ideal actuators): faults need actuators 'allocated', "
@@ -173,10 +193,24 @@ def check_fault(
 def check_no_conflict(
     faults: Sequence[ThrusterFault], keys: Sequence[str], files: Sequence[str | None]
 ) -> None:
-    """No two faults of one thruster at one instant (which gain would hold is undefined);
-    the second one's ``time`` key is named."""
+    """No two faults of one thruster at one instant (which gain would hold is undefined),
+    nor a fault of a thruster while a ramp of that thruster runs (at an instant in
+    [time, time + ramp) of the ramp); the second one's ``time`` key is named."""
     seen: dict[tuple[int, float], int] = {}
     for j, f in enumerate(faults):
+        for i, g in enumerate(faults):
+            # (its end to 1e-9: time + ramp is rounded, a fault written at the end is not
+            # inside it)
+            inside = g.time < f.time < g.end - 1e-9 * max(1.0, abs(g.end))
+            if i != j and g.thruster == f.thruster and inside:
+                raise ConfigError(
+                    f"thruster {f.thruster} is ramping from t = {g.time:g} s to {g.end:g} s "
+                    f"({keys[i]}{'' if files[i] is None else ' of ' + str(files[i])}): a "
+                    "second fault of that thruster during its ramp contradicts it",
+                    file=files[j],
+                    key=f"{keys[j]}.time",
+                    value=f.time,
+                )
         at = (f.thruster, f.time)
         if at in seen:
             i = seen[at]
@@ -199,9 +233,9 @@ def fault_table(
     t0: float,
     t_end: float,
     f_max: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The piecewise-constant gains k(t) and offsets c(t) of a run, checked (module
-    docstring).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The gains k(t) and offsets c(t) of a run, checked (module docstring): piecewise
+    constant, except on the segments of an ``efficiency`` ramp, where k is linear.
 
     Parameters
     ----------
@@ -211,19 +245,23 @@ def fault_table(
         for the errors.
     n_thrusters : int
     t0, t_end : float
-        The run [s]; every fault instant must lie in [t0, t_end].
+        The run [s]; every fault instant must lie in [t0, t_end]. A ramp may end after
+        t_end (the scenario and the mission check that it ends within the mission): the
+        run takes its beginning, as it takes the beginning of a mission it is shorter than.
     f_max : (n_thrusters,) ndarray, optional
         The thrust limits [N] a ``stuck`` or ``bias`` thrust must keep within.
 
     Returns
     -------
     times : (m,) ndarray
-        The distinct fault instants, increasing [s].
+        The distinct fault instants and ramp ends, increasing [s].
     gain : (m + 1, n_thrusters) ndarray
-        Row 0: ones (before the first fault); row j: the gains from ``times[j - 1]`` on.
-        k(t) = gain[number of times <= t].
+        Row 0: ones (before the first fault); row j: the gains at ``times[j - 1]``.
     offset : (m + 1, n_thrusters) ndarray
         The offsets c [N] likewise (row 0: zeros).
+    slope : (m + 1, n_thrusters) ndarray
+        dk/dt [1/s] on each segment (zero but on a ramp's segments): on segment j,
+        k(t) = gain[j] + slope[j] (t - times[j - 1]), j = number of times <= t.
     """
     for f, key, file in zip(faults, keys, files, strict=True):
         check_fault(f, key, file, n_thrusters, f_max)
@@ -235,16 +273,30 @@ def fault_table(
                 value=f.time,
             )
     check_no_conflict(faults, keys, files)
-    times = np.unique(np.array([f.time for f in faults], dtype=float))
+    instants = [f.time for f in faults] + [f.end for f in faults if f.ramp > 0.0]
+    times = np.unique(np.array(instants, dtype=float))
     gain = np.ones((times.shape[0] + 1, n_thrusters))
     offset = np.zeros((times.shape[0] + 1, n_thrusters))
+    slope = np.zeros((times.shape[0] + 1, n_thrusters))
     order = sorted(range(len(faults)), key=lambda j: faults[j].time)
     for j in order:
         f = faults[j]
         row = int(np.searchsorted(times, f.time)) + 1
-        gain[row:, f.thruster] = f.gain(float(gain[row - 1, f.thruster]))
+        # the gain in force at the instant, as the earlier faults left it (a ramp's end
+        # value exactly, where a ramp of this thruster ended at or before it)
+        k_prev = float(gain[row, f.thruster])
+        k_new = f.gain(k_prev)
+        gain[row:, f.thruster] = k_new
+        slope[row:, f.thruster] = 0.0
         offset[row:, f.thruster] = f.offset()
-    return times, gain, offset
+        if f.ramp > 0.0:
+            # the segments inside the ramp: k at each one's start, and the ramp's slope
+            end = int(np.searchsorted(times, f.end)) + 1
+            rate = (k_new - k_prev) / f.ramp
+            for r in range(row, end):
+                gain[r, f.thruster] = k_prev + (k_new - k_prev) * (times[r - 1] - f.time) / f.ramp
+                slope[r, f.thruster] = rate
+    return times, gain, offset, slope
 
 
 class FaultDetectorSpec(Frozen):
@@ -252,22 +304,88 @@ class FaultDetectorSpec(Frozen):
 
     Attributes
     ----------
-    kind : {"none", "ideal"}
+    kind : {"none", "ideal", "observer"}
         ``none``: nothing (the allocation keeps the healthy layout; the default, so that
         existing runs do not change). ``ideal``: an idealised detector that reports each
         true fault, its thruster, its gain and its offset exactly, ``delay`` seconds after
         it happens (a recovery too); the allocation then works with the known gains k_hat
-        and offsets c_hat (docs/faults.md).
+        and offsets c_hat (docs/faults.md). ``observer``: a detector that knows nothing of
+        the true faults: per thruster the residual r_i = f_i - f_ideal,i between the
+        thrust delivered and the thrust the allocation commanded (saturated), whose
+        healthy part is the full chain's thrust error Delta f (58) that the paper's
+        observer keeps small; thruster i is declared failed when |r_i| > ``threshold``
+        at every step end for ``persistence`` seconds, and from then on the allocation
+        takes it as off (k_hat_i = 0). Full thruster chains and a fixed-step engine only.
     delay : float
         Detection delay [s], >= 0 (``ideal`` only).
+    threshold : float or tuple of float
+        ``observer``: the residual threshold [N], > 0: one for every thruster or one per
+        thruster (as many as the vehicle has). Default 20 N (1 % of the RexROV's 2 kN).
+    persistence : float
+        ``observer``: how long [s] |r_i| must stay above the threshold, >= 0 (default
+        0.5 s).
     """
 
-    kind: Literal["none", "ideal"] = "none"
+    kind: Literal["none", "ideal", "observer"] = "none"
     delay: float = Field(default=0.0, ge=0.0, allow_inf_nan=False)
+    threshold: float | tuple[float, ...] | None = None
+    persistence: float | None = Field(default=None, ge=0.0, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _keys_of_kind(self) -> FaultDetectorSpec:
+        if self.kind == "observer" and self.delay != 0.0:
+            raise ValueError(
+                f"'delay' applies only to kind 'ideal' (got kind {self.kind!r}); the observer "
+                "detector's delay is what it measures ('threshold', 'persistence')"
+            )
+        if self.kind != "observer":
+            for name in ("threshold", "persistence"):
+                if getattr(self, name) is not None:
+                    raise ValueError(
+                        f"'{name}' applies only to kind 'observer' (got kind {self.kind!r})"
+                    )
+        if self.threshold is not None:
+            values = (self.threshold,) if isinstance(self.threshold, float) else self.threshold
+            if len(values) == 0 or not all(math.isfinite(v) and v > 0.0 for v in values):
+                raise ValueError(
+                    f"'threshold' must be one finite value > 0 [N] or one per thruster, "
+                    f"got {self.threshold!r}"
+                )
+        return self
 
     @property
     def active(self) -> bool:
         return self.kind != "none"
+
+    @property
+    def observer(self) -> bool:
+        """Whether this is the observer-based detector (run-time detection in the loop)."""
+        return self.kind == "observer"
+
+    def thresholds(self, n_thrusters: int) -> np.ndarray:
+        """The per-thruster thresholds [N] (n,) (the default 20 N each); ConfigError
+        naming ``detector.threshold`` when a list does not have one per thruster."""
+        t = DEFAULT_THRESHOLD if self.threshold is None else self.threshold
+        if isinstance(t, float):
+            return np.full(n_thrusters, t)
+        if len(t) != n_thrusters:
+            raise ConfigError(
+                f"give one threshold for every thruster or one per thruster: the vehicle "
+                f"has {n_thrusters}, got {len(t)}",
+                key="detector.threshold",
+                value=list(t),
+            )
+        return np.array(t, dtype=float)
+
+    @property
+    def persistence_s(self) -> float:
+        """The persistence [s] in force (the default when not given)."""
+        return DEFAULT_PERSISTENCE if self.persistence is None else float(self.persistence)
+
+
+#: The observer detector's defaults: threshold [N] and persistence [s].
+DEFAULT_THRESHOLD = 20.0
+DEFAULT_PERSISTENCE = 0.5
 
 
 def detected_table(

@@ -159,6 +159,11 @@ class ActuatorsSpec(Frozen):
                 "a fault detector needs thrusters: mode 'allocated', 'static' or 'full' "
                 "(with 'ideal' the vehicle receives the commanded wrench)"
             )
+        if self.detector.observer and self.mode != "full":
+            raise ValueError(
+                f"detector kind 'observer' needs the full thruster chains (mode 'full'), not "
+                f"mode {self.mode!r}: its residual's healthy part is the chains' thrust error"
+            )
         return self
 
 
@@ -428,6 +433,20 @@ class ScenarioSpec(Frozen):
                     fault.time,
                     f"t = {fault.time:g} s lies outside the run [{t0:g}, {t_end:g}] s: the "
                     f"fault could not take effect; {end}",
+                )
+            if fault.ramp != 0.0 and fault.kind != "efficiency":
+                refuse(
+                    ("faults", i, "ramp"),
+                    fault.ramp,
+                    f"'ramp' applies only to kind 'efficiency' (a gain that fouls over "
+                    f"time), not {fault.kind!r}",
+                )
+            if not math.isnan(t_end) and fault.time <= t_end and not fault.end <= t_end:
+                refuse(
+                    ("faults", i, "ramp"),
+                    fault.ramp,
+                    f"the ramp ends at {fault.end:g} s (start {fault.time:g} s + ramp "
+                    f"{fault.ramp:g} s), after the end of the run; {end}",
                 )
         if not math.isnan(t_end):
             for i, var in enumerate(self.variations):

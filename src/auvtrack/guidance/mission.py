@@ -290,6 +290,10 @@ class ThrusterFaultEvent(_TimedEvent):
     thrust : float, optional
         The offset [N] of a ``stuck`` or ``bias`` fault (required there, and only there),
         within the thruster's limit (checked against the run's thrusters).
+    ramp : float
+        ``efficiency`` only: the gain goes linearly from the one in force to
+        ``efficiency`` over ``ramp`` seconds (fouling), >= 0, ending within the mission;
+        0 (the default): a step.
     """
 
     kind: Literal["thruster_fault"]
@@ -297,6 +301,7 @@ class ThrusterFaultEvent(_TimedEvent):
     fault: Literal["off", "efficiency", "stuck", "bias", "recover"]
     efficiency: float | None = Field(default=None, ge=0.0, le=1.0, allow_inf_nan=False)
     thrust: float | None = Field(default=None, allow_inf_nan=False)
+    ramp: float = Field(default=0.0, ge=0.0, allow_inf_nan=False)
 
 
 #: Any mission event; the ``kind`` key tells which. New kinds are new models added to this
@@ -795,8 +800,11 @@ def _resolve_event(
             kind=ev.fault,
             efficiency=ev.efficiency,
             thrust=ev.thrust,
+            ramp=ev.ramp,
         )
         check_fault(fault, key, ctx.file)
+        if fault.ramp > 0.0:
+            _change_ends(ctx, t, fault.ramp, "efficiency", key)
         label = ev.label or fault.describe()
         return [MissionEvent(t, "thruster_fault", label, key, wp, change=fault)], fault, tkey
     if isinstance(ev, CurrentEvent):

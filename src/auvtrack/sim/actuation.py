@@ -35,6 +35,7 @@ from auvtrack.sim.loop import (
     FULL,
     STATIC,
     AllocationWork,
+    DetectorWork,
     pinv_allocation_work,
 )
 from auvtrack.sim.solver_abi import solver_address
@@ -146,6 +147,24 @@ class ActuatorSetup:
                     value=full.name,
                 )
             chain = ChainSetup.build([full] * len(layout), observer or ObserverSpec())
+        detector = detector or FaultDetectorSpec()
+        if detector.observer:
+            if chain is None:
+                raise ConfigError(
+                    "the observer-based detector needs the full thruster chains (actuators "
+                    "mode 'full'): its residual's healthy part is the chains' thrust error",
+                    key="detector.kind",
+                    value=detector.kind,
+                )
+            if len(layout) > MAX_DETECTOR_THRUSTERS:
+                raise ConfigError(
+                    f"the observer-based detector handles at most {MAX_DETECTOR_THRUSTERS} "
+                    f"thrusters (it keeps the layout of every set of thrusters it can "
+                    f"declare off), the vehicle has {len(layout)}",
+                    key="detector.kind",
+                    value=detector.kind,
+                )
+            detector.thresholds(len(layout))  # one per thruster, or one for all
         return cls(
             allocator=alloc,
             thrusters=thr,
@@ -153,7 +172,7 @@ class ActuatorSetup:
             positions=np.array([t.position for t in layout], dtype=float),
             directions=np.array([t.direction for t in layout], dtype=float),
             chain=chain,
-            detector=detector or FaultDetectorSpec(),
+            detector=detector,
         )
 
     @property
@@ -242,6 +261,58 @@ def known_right_inverse(alloc: Allocator, gain: np.ndarray) -> tuple[np.ndarray,
     return b_k, np.ascontiguousarray(pinv * s[:, None])
 
 
+#: The most thrusters the observer-based detector handles (it keeps 2^n layouts).
+MAX_DETECTOR_THRUSTERS = 12
+
+
+def detector_work(setup: ActuatorSetup) -> DetectorWork:
+    """The observer-based detector's record (:class:`auvtrack.sim.loop.DetectorWork`):
+    its thresholds and persistence, and the layout B diag(k_hat) with its right inverse
+    (:func:`known_right_inverse`, the ideal detector's) for every set of thrusters it can
+    declare off (2^n: bit i of the index is thruster i), so that a report in the loop
+    copies a layout and computes none."""
+    alloc = setup.allocator
+    n = alloc.n_thrusters
+    b_all = np.empty((2**n, 6, n))
+    pinv_all = np.empty((2**n, n, 6))
+    bits = (np.arange(2**n)[:, None] >> np.arange(n)[None, :]) & 1
+    for m in range(2**n):
+        b_all[m], pinv_all[m] = known_right_inverse(alloc, 1.0 - bits[m].astype(float))
+    return DetectorWork(
+        on=np.ones(1, dtype=np.int64),
+        threshold=np.ascontiguousarray(setup.detector.thresholds(n)),
+        persistence=np.array([setup.detector.persistence_s]),
+        b_all=b_all,
+        pinv_all=pinv_all,
+        f_max=np.ascontiguousarray(alloc.f_max, dtype=float),
+        since=np.full(n, np.nan),
+        onset=np.full(n, np.nan),
+        declared=np.full(n, np.nan),
+        mask=np.zeros(1, dtype=np.int64),
+        reports=np.zeros(1, dtype=np.int64),
+    )
+
+
+def detection_report(work: AllocationWork) -> dict[str, object]:
+    """What the observer-based detector declared in a run: per thruster declared off, the
+    instant its residual rose above the threshold for good (``onset_s``) and the instant
+    it was declared (``declared_s``), with the settings."""
+    dw = work.detector
+    return {
+        "threshold_n": dw.threshold.tolist(),
+        "persistence_s": float(dw.persistence[0]),
+        "declared": [
+            {
+                "thruster": i,
+                "onset_s": float(dw.onset[i]),
+                "declared_s": float(dw.declared[i]),
+            }
+            for i in range(dw.threshold.shape[0])
+            if np.isfinite(dw.declared[i])
+        ],
+    }
+
+
 def allocation_work(
     setup: ActuatorSetup,
     faults: tuple[np.ndarray, ...] | None,
@@ -256,7 +327,11 @@ def allocation_work(
     run in a process)."""
     alloc = setup.allocator
     n = alloc.n_thrusters
-    if faults is not None and setup.detector.active:
+    if setup.detector.observer:
+        # one report slot per thruster, not yet reached (inf), every row the healthy layout:
+        # bit for bit the run without a detector until detector_step writes a report
+        times, gain, offset = np.full(n, np.inf), np.ones((n + 1, n)), np.zeros((n + 1, n))
+    elif faults is not None and setup.detector.active:
         f_off = faults[2] if len(faults) > 2 else np.zeros_like(faults[1])
         times, gain, offset = detected_table(
             faults[0], faults[1], setup.detector.delay, t_end, f_off
@@ -279,6 +354,8 @@ def allocation_work(
         np.ascontiguousarray(offset),
         offset_w,
     )
+    if setup.detector.observer:
+        known = known._replace(detector=detector_work(setup))
     if not setup.constrained:
         return known
     f_max = np.asarray(alloc.f_max, dtype=float)

@@ -391,6 +391,7 @@ class ClosedLoop:
             n_thr = 0 if act_arrays is None or act_mode == IDEAL else len(act_arrays[2])
             f_lim = None if act_arrays is None or act_mode == IDEAL else act_arrays[2]
             fault_arrays = fault_table(all_faults, f_keys, f_files, n_thr, t0, t_end, f_lim)
+            # (times, gain, offset, slope): the slope is zero but on efficiency ramps
             f_breaks = fault_arrays[0]
             breaks = np.unique(
                 np.concatenate([breaks, f_breaks[(f_breaks > t0) & (f_breaks < t_end)]])
@@ -416,6 +417,15 @@ class ClosedLoop:
             raise ConfigError(
                 "a sampled controller runs with the fixed-step engines "
                 "(exponential_rk4, rk4, multirate_rk4)",
+                key="integrator",
+                value=integ.name,
+            )
+        if actuators is not None and actuators.detector.observer and isinstance(
+            integ, ScipyReference
+        ):
+            raise ConfigError(
+                "the observer-based fault detector runs after every step of the fixed-step "
+                "engines (exponential_rk4, rk4, multirate_rk4)",
                 key="integrator",
                 value=integ.name,
             )

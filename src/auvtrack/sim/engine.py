@@ -25,6 +25,7 @@ from auvtrack.dynamics.kinematics import (
 )
 from auvtrack.dynamics.vehicle import Vehicle
 from auvtrack.errors import ConfigError
+from auvtrack.sim.actuation import detection_report
 from auvtrack.sim.attainable import attainable_report
 from auvtrack.sim.closed_loop import PITCH_MARGIN, ClosedLoop, InitialState
 from auvtrack.sim.integrators import (
@@ -547,6 +548,8 @@ def run_loop(
                 "reused": int(c[AC_REUSED]),
                 "stopped_at_max_iter": int(c[AC_MAX_ITER]),
             }
+        if ctx.alloc.detector.on[0]:
+            solver["detector"] = detection_report(ctx.alloc)
         result = SimulationResult(
             time=t_log,
             channels=channels,

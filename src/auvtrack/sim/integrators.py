@@ -47,6 +47,7 @@ from auvtrack.sim.loop import (
     PK_SAVED_ABS,
     SIG_F,
     SINGULAR_ATTITUDE,
+    detector_step,
     system_check,
     system_rhs,
     thrust_peak_here,
@@ -967,6 +968,11 @@ def rk4_run(
                 st = system_check(x, ctx)
                 if st != OK:
                     return st, n_log, t_end, -1, substeps
+                # the observer-based fault detector (off: nothing); a report changes the
+                # allocation at t_end, which the next step then sees as a breakpoint
+                if detector_step(t_end, x, ctx):
+                    have_k1 = False
+                    hist[2, 0, 0] = 0.0
             t = t_end
             if t_end == t_next:
                 break

@@ -249,16 +249,64 @@ class FaultTable(NamedTuple):
     the segment of ``side`` are row number-of-times-<=-side (right-continuous; the
     instants are breakpoints of the run, so a step never straddles one). The delivered
     thrust is k_i f_prod,i + c_i; the controller does not see k or c, the allocation only
-    through a detector (docs/faults.md)."""
+    through a detector (docs/faults.md). ``slope`` (m + 1, n) [1/s]: dk_i/dt on each
+    segment, zero but where an ``efficiency`` fault ramps (fouling): there the gain row is
+    k_i at the segment's start and k_i(t) = gain + slope (t - the segment's start)."""
 
     times: np.ndarray
     gain: np.ndarray
     offset: np.ndarray
+    slope: np.ndarray
 
 
 def no_faults(n_thr: int) -> FaultTable:
     """The table of a run without faults: no instants, k = 1, c = 0."""
-    return FaultTable(np.zeros(0), np.ones((1, n_thr)), np.zeros((1, n_thr)))
+    return FaultTable(
+        np.zeros(0), np.ones((1, n_thr)), np.zeros((1, n_thr)), np.zeros((1, n_thr))
+    )
+
+
+class DetectorWork(NamedTuple):
+    """The observer-based fault detector's record (docs/faults.md, "The observer-based
+    detector"; :func:`detector_step` runs it after every accepted step). Settings: ``on``
+    (1,) int (0: no such detector, nothing is done), ``threshold`` (n,) [N],
+    ``persistence`` (1,) [s]; the layouts it can report, one per set of thrusters
+    declared off (bit i of the index: thruster i), ``b_all`` (2^n, 6, n) = B diag(k_hat)
+    and ``pinv_all`` (2^n, n, 6) its right inverse, ``f_max`` (n,) [N] (the constrained
+    allocation's bounds). State: ``since`` (n,) [s] the step end from which |r_i| has
+    stayed above the threshold (nan: below), ``onset`` and ``declared`` (n,) [s] that
+    instant and the one thruster i was declared off (nan: not declared), ``mask`` (1,)
+    int the thrusters declared off, ``reports`` (1,) int the report instants written into
+    the allocation's table."""
+
+    on: np.ndarray
+    threshold: np.ndarray
+    persistence: np.ndarray
+    b_all: np.ndarray
+    pinv_all: np.ndarray
+    f_max: np.ndarray
+    since: np.ndarray
+    onset: np.ndarray
+    declared: np.ndarray
+    mask: np.ndarray
+    reports: np.ndarray
+
+
+def no_detector() -> DetectorWork:
+    """The record of a run without the observer-based detector (empty, off)."""
+    return DetectorWork(
+        on=np.zeros(1, dtype=np.int64),
+        threshold=np.zeros(0),
+        persistence=np.zeros(1),
+        b_all=np.zeros((0, 6, 0)),
+        pinv_all=np.zeros((0, 0, 6)),
+        f_max=np.zeros(0),
+        since=np.zeros(0),
+        onset=np.zeros(0),
+        declared=np.zeros(0),
+        mask=np.zeros(1, dtype=np.int64),
+        reports=np.zeros(1, dtype=np.int64),
+    )
 
 
 class AllocationWork(NamedTuple):
@@ -286,7 +334,11 @@ class AllocationWork(NamedTuple):
     ``state`` (n,) int and ``tau_last`` (6,) the last solution, its working set and wrench,
     ``key`` (1,) int the segment it was solved on (-1: none yet), ``counts`` (3,) int
     (AC_*), and the solver's workspaces ``fwork``, ``iwork``, ``info``; ``solver`` (1,) int:
-    the address of the solver's C function in this process."""
+    the address of the solver's C function in this process.
+
+    ``detector``: the observer-based detector (:class:`DetectorWork`; off: empty). When it
+    is on, the table has one report slot per thruster (``times`` inf until written, the
+    rows the healthy layout), which :func:`detector_step` fills at run time."""
 
     times: np.ndarray
     gain: np.ndarray
@@ -310,6 +362,7 @@ class AllocationWork(NamedTuple):
     iwork: np.ndarray
     info: np.ndarray
     solver: np.ndarray
+    detector: DetectorWork
 
     @property
     def constrained(self) -> bool:
@@ -356,6 +409,7 @@ def pinv_allocation_work(
         iwork=np.zeros(0, dtype=np.int64),
         info=np.zeros(4, dtype=np.int64),
         solver=np.zeros(1, dtype=np.int64),
+        detector=no_detector(),
     )
 
 
@@ -457,8 +511,8 @@ def make_context(
 ) -> LoopContext:
     """The context of :func:`system_rhs` (:class:`LoopContext`; the module docstring).
 
-    ``faults``: (times (m,), gain (m + 1, n)[, offset (m + 1, n)]) of :class:`FaultTable`
-    (None: no faults; no offset: zeros).
+    ``faults``: (times (m,), gain (m + 1, n)[, offset (m + 1, n)[, slope (m + 1, n)]]) of
+    :class:`FaultTable` (None: no faults; no offset, no slope: zeros).
     ``alloc``: the allocation's :class:`AllocationWork` (None: it knows of no fault and
     uses B^+; ``alloc_method`` ALLOC_CONSTRAINED needs one).
     The thrust-error tracking starts off; :func:`track_thrust_error` starts it."""
@@ -495,15 +549,19 @@ def make_context(
     else:
         f_gain = np.ascontiguousarray(faults[1], dtype=float)
         f_off = np.zeros_like(f_gain) if len(faults) < 3 else faults[2]
+        f_slope = np.zeros_like(f_gain) if len(faults) < 4 else faults[3]
         fault_tab = FaultTable(
             np.ascontiguousarray(faults[0], dtype=float),
             f_gain,
             np.ascontiguousarray(f_off, dtype=float),
+            np.ascontiguousarray(f_slope, dtype=float),
         )
         if fault_tab.gain.shape != (fault_tab.times.shape[0] + 1, n_thr):
             raise ValueError("the fault gains must be (number of instants + 1, thrusters)")
         if fault_tab.offset.shape != fault_tab.gain.shape:
             raise ValueError("the fault offsets must have the shape of the gains")
+        if fault_tab.slope.shape != fault_tab.gain.shape:
+            raise ValueError("the fault slopes must have the shape of the gains")
         if fault_tab.times.shape[0] and actuator_mode == IDEAL:
             raise ValueError("thruster faults need thrusters (not ideal actuators)")
     if alloc is None:
@@ -776,16 +834,27 @@ def thrust_peak_here(t: float, ctx: Any) -> None:
 
 @njit(cache=True, inline="always")
 def _thruster_faults(
-    side: float, times: np.ndarray, gain: np.ndarray, offset: np.ndarray, sig: np.ndarray
+    t: float,
+    side: float,
+    times: np.ndarray,
+    gain: np.ndarray,
+    offset: np.ndarray,
+    slope: np.ndarray,
+    sig: np.ndarray,
 ) -> None:
     """The delivered thrust k_i f_i + c_i in place of the produced f_i (the signals' f
-    block), k and c from the fault table on the segment of ``side`` (:class:`FaultTable`).
-    A zero offset is not added (no arithmetic: a run with gains only keeps its bits, and a
-    produced -0.0 stays -0.0)."""
+    block), k and c from the fault table on the segment of ``side`` (:class:`FaultTable`);
+    on a ramp's segment k_i = gain + slope (t - the segment's start). A zero offset is not
+    added and a zero slope not evaluated (no arithmetic: a run with step gains only keeps
+    its bits, and a produced -0.0 stays -0.0)."""
     n_thr = gain.shape[1]
     j = _segment(side, times)
     for i in range(n_thr):
-        sig[SIG_F + i] *= gain[j, i]
+        k = gain[j, i]
+        r = slope[j, i]
+        if r != 0.0:
+            k += r * (t - times[j - 1])
+        sig[SIG_F + i] *= k
         c = offset[j, i]
         if c != 0.0:
             sig[SIG_F + i] += c
@@ -854,6 +923,7 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
     gamma_diag, vec, mat = ctx.gamma_diag, ctx.vec_ws, ctx.mat_ws
     pws, va_zero = ctx.plant_ws, ctx.va_zero
     f_times, f_gain, f_offset = ctx.faults.times, ctx.faults.gain, ctx.faults.offset
+    f_slope = ctx.faults.slope
     al = ctx.alloc
     a_times = al.times
     constrained = flags[F_ALLOC] == ALLOC_CONSTRAINED
@@ -952,7 +1022,7 @@ def _wiring(t: float, side: float, x: np.ndarray, ctx: Any, out: np.ndarray) -> 
     # allocation above know k only through a detector); no instants, no faults (and no
     # arithmetic: bit-identical runs)
     if f_times.shape[0] > 0:
-        _thruster_faults(side, f_times, f_gain, f_offset, sig)
+        _thruster_faults(t, side, f_times, f_gain, f_offset, f_slope, sig)
     _thrust_wrench(mode, b, sig, tau_t)
     if ctrl == PID and sig[SIG_SCALE] < 1.0 and not sampled:
         pid_back_calculation_ws(
@@ -996,3 +1066,71 @@ def system_check(x: np.ndarray, ctx: Any) -> int:
     if ctx.flags[F_ATTITUDE] == EULER and abs(math.cos(x[4])) < ctx.limits[0]:
         return SINGULAR_ATTITUDE
     return OK
+
+
+#: Relative tolerance of the detector's persistence test (of max(1, t)): grid instants
+#: differ from whole multiples of the step by rounding.
+PERSIST_RTOL = 1e-9
+
+
+@njit(cache=True)
+def detector_step(t: float, x: np.ndarray, ctx: Any) -> bool:
+    """The observer-based fault detector (:class:`DetectorWork`), called by the fixed-step
+    engines after every accepted step, at its end t and state x. Returns True when it
+    declared a thruster off at t (the allocation's known layout changes there: the engine
+    treats t as a breakpoint).
+
+    The residual r_i = f_i - f_ideal,i (the delivered thrust minus the allocated,
+    saturated one) is that of the wiring at (t, x), evaluated here once more (the signals
+    of the step's last stage are those of a predicted state), right-continuous (side t:
+    what the next step starts from, and what the recorded signals are at a log instant,
+    so that the ``fault_residual`` channel logged at every step is the residual the
+    detector saw). Thruster i is declared off at the first step end t with
+    |r_i| > threshold_i at every step end from ``since_i`` on and t - since_i >=
+    persistence (to PERSIST_RTOL of the clock); its report (k_hat_i = 0) is written into
+    the allocation's table as a segment from t on. Declared thrusters are no longer
+    checked."""
+    dw = ctx.alloc.detector
+    if dw.on[0] == 0:
+        return False
+    out = np.empty(x.shape[0])
+    system_rhs(t, t, x, ctx, out)
+    sig = ctx.signals
+    thr = dw.threshold
+    n_thr = thr.shape[0]
+    o = SIG_F + B_F_IDEAL * n_thr
+    mask = dw.mask[0]
+    new = mask
+    for i in range(n_thr):
+        if (mask >> i) & 1:
+            continue
+        r = sig[SIG_F + i] - sig[o + i]
+        if abs(r) > thr[i]:
+            if math.isnan(dw.since[i]):
+                dw.since[i] = t
+            # (to 1e-9 of the clock: t and the onset are grid instants, whose difference
+            # misses a persistence of whole steps by rounding)
+            if t - dw.since[i] >= dw.persistence[0] - PERSIST_RTOL * max(1.0, abs(t)):
+                new |= 1 << i
+                dw.onset[i] = dw.since[i]
+                dw.declared[i] = t
+        else:
+            dw.since[i] = np.nan
+    if new == mask:
+        return False
+    al = ctx.alloc
+    slot = dw.reports[0]
+    al.times[slot] = t
+    row = slot + 1
+    for i in range(n_thr):
+        off = (new >> i) & 1
+        al.gain[row, i] = 0.0 if off else 1.0
+        if al.lo.shape[1] > 0:
+            al.lo[row, i] = 0.0 if off else -dw.f_max[i]
+            al.hi[row, i] = 0.0 if off else dw.f_max[i]
+        for a in range(6):
+            al.b[row, a, i] = dw.b_all[new, a, i]
+            al.b_pinv[row, i, a] = dw.pinv_all[new, i, a]
+    dw.mask[0] = new
+    dw.reports[0] = slot + 1
+    return True

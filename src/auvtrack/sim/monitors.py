@@ -189,9 +189,20 @@ def fault_gains(faults: Any, t_log: np.ndarray, field: str = "gain") -> np.ndarr
     """k_i at each log instant (n, n_thr) from the loop's fault table
     (:class:`auvtrack.sim.loop.FaultTable`, or the known gains of
     :class:`auvtrack.sim.loop.AllocationWork`), right-continuous like the loop's signals;
-    ``field`` "offset": the offsets c_i [N] instead."""
-    rows = np.searchsorted(faults.times, np.asarray(t_log, dtype=float), side="right")
-    return np.asarray(getattr(faults, field))[rows].copy()
+    ``field`` "offset": the offsets c_i [N] instead. On the segments of an efficiency
+    ramp (a FaultTable's ``slope``) the gain is the ramp's, gain + slope (t - start), as the
+    loop evaluates it."""
+    t = np.asarray(t_log, dtype=float)
+    rows = np.searchsorted(faults.times, t, side="right")
+    out = np.asarray(getattr(faults, field))[rows].copy()
+    slope = getattr(faults, "slope", None) if field == "gain" else None
+    if slope is not None and np.any(slope != 0.0):
+        r = np.asarray(slope)[rows]
+        ramp = r != 0.0
+        start = np.asarray(faults.times)[np.maximum(rows - 1, 0)]
+        dt = np.broadcast_to((t - start)[:, None], r.shape)
+        out[ramp] += r[ramp] * dt[ramp]
+    return out
 
 
 def actuator_channels(
@@ -251,6 +262,14 @@ def actuator_channels(
                 ("thruster",),
                 "fault gain k_hat per thruster as the detector reports it to the allocation "
                 "(docs/faults.md)",
+            )
+        if ctx.alloc.detector.on[0] and "f_ideal" in s:
+            ch["fault_residual"] = Channel(
+                s["f"] - s["f_ideal"],
+                "N",
+                ("thruster",),
+                "the observer-based detector's residual r = f_thr - f_ideal per thruster: "
+                "delivered minus allocated (saturated) thrust (docs/faults.md)",
             )
         if ctx.flags[F_ALLOC] == ALLOC_CONSTRAINED:
             ch["alloc_active"] = Channel(
