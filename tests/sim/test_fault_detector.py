@@ -23,7 +23,13 @@ import numpy as np
 import pytest
 
 import auvtrack
-from auvtrack.actuators.faults import FaultDetectorSpec, ThrusterFault, fault_table
+from auvtrack.actuators.faults import (
+    DEFAULT_PERSISTENCE,
+    DEFAULT_THRESHOLD_FRACTION,
+    FaultDetectorSpec,
+    ThrusterFault,
+    fault_table,
+)
 from auvtrack.actuators.motor import load_thruster_model
 from auvtrack.control.speed_gradient import SpeedGradient, paper_gains
 from auvtrack.errors import ConfigError
@@ -283,6 +289,20 @@ def test_no_declaration_on_the_fault_free_run_and_the_premise(rexrov: Any, free:
     ref = _declared_from_log(quiet.time, res, low, 0.0)
     first = min(d["declared_s"] for d in rep)
     assert first == pytest.approx(min(v[1] for v in ref.values()), abs=1e-9)
+
+
+def test_the_default_threshold_is_a_fraction_of_each_limit(rexrov: Any) -> None:
+    r = _closed(rexrov, detector=FaultDetectorSpec(kind="observer"), duration=0.2)
+    rep = r.solver["detector"]
+    f_max = np.asarray(r["f_max"])[0]
+    assert np.allclose(rep["threshold_n"], DEFAULT_THRESHOLD_FRACTION * f_max, rtol=1e-15)
+    assert rep["persistence_s"] == DEFAULT_PERSISTENCE
+    per = _closed(
+        rexrov,
+        detector=FaultDetectorSpec(kind="observer", threshold=tuple(range(1, 9))),
+        duration=0.2,
+    )
+    assert per.solver["detector"]["threshold_n"] == [float(i) for i in range(1, 9)]
 
 
 def test_bad_detector_settings_are_refused(rexrov: Any) -> None:

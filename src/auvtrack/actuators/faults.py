@@ -320,10 +320,12 @@ class FaultDetectorSpec(Frozen):
         Detection delay [s], >= 0 (``ideal`` only).
     threshold : float or tuple of float
         ``observer``: the residual threshold [N], > 0: one for every thruster or one per
-        thruster (as many as the vehicle has). Default 20 N (1 % of the RexROV's 2 kN).
+        thruster (as many as the vehicle has). Default 0.25 % of each thruster's limit
+        f_max (5 N on the RexROV's 2 kN; chosen from the case study's measured residual,
+        docs/faults.md).
     persistence : float
         ``observer``: how long [s] |r_i| must stay above the threshold, >= 0 (default
-        0.5 s).
+        0.2 s).
     """
 
     kind: Literal["none", "ideal", "observer"] = "none"
@@ -362,10 +364,14 @@ class FaultDetectorSpec(Frozen):
         """Whether this is the observer-based detector (run-time detection in the loop)."""
         return self.kind == "observer"
 
-    def thresholds(self, n_thrusters: int) -> np.ndarray:
-        """The per-thruster thresholds [N] (n,) (the default 20 N each); ConfigError
-        naming ``detector.threshold`` when a list does not have one per thruster."""
-        t = DEFAULT_THRESHOLD if self.threshold is None else self.threshold
+    def thresholds(self, n_thrusters: int, f_max: np.ndarray | None = None) -> np.ndarray:
+        """The per-thruster thresholds [N] (n,): the given ones, or DEFAULT_THRESHOLD_FRACTION
+        of each limit ``f_max`` (n,) [N] (of 2 kN without it); ConfigError naming
+        ``detector.threshold`` when a list does not have one per thruster."""
+        t = self.threshold
+        if t is None:
+            lim = np.full(n_thrusters, 2000.0) if f_max is None else np.asarray(f_max, float)
+            return DEFAULT_THRESHOLD_FRACTION * lim
         if isinstance(t, float):
             return np.full(n_thrusters, t)
         if len(t) != n_thrusters:
@@ -383,9 +389,11 @@ class FaultDetectorSpec(Frozen):
         return DEFAULT_PERSISTENCE if self.persistence is None else float(self.persistence)
 
 
-#: The observer detector's defaults: threshold [N] and persistence [s].
-DEFAULT_THRESHOLD = 20.0
-DEFAULT_PERSISTENCE = 0.5
+#: The observer detector's defaults: threshold as a fraction of each thruster's limit
+#: f_max, and persistence [s] (from scripts/detector_delays.py on the case study: no false
+#: alarm down to 2 N with 0.05 s; docs/faults.md).
+DEFAULT_THRESHOLD_FRACTION = 0.0025
+DEFAULT_PERSISTENCE = 0.2
 
 
 def detected_table(

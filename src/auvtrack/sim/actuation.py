@@ -280,7 +280,7 @@ def detector_work(setup: ActuatorSetup) -> DetectorWork:
         b_all[m], pinv_all[m] = known_right_inverse(alloc, 1.0 - bits[m].astype(float))
     return DetectorWork(
         on=np.ones(1, dtype=np.int64),
-        threshold=np.ascontiguousarray(setup.detector.thresholds(n)),
+        threshold=np.ascontiguousarray(setup.detector.thresholds(n, alloc.f_max)),
         persistence=np.array([setup.detector.persistence_s]),
         b_all=b_all,
         pinv_all=pinv_all,
