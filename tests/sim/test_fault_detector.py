@@ -38,7 +38,7 @@ from auvtrack.guidance.mission import parse_mission, shipped_missions
 from auvtrack.io.config import read_toml, validate
 from auvtrack.sim.actuation import ActuatorSetup
 from auvtrack.sim.engine import simulate
-from auvtrack.sim.integrators import ExponentialRK4, ScipyReference
+from auvtrack.sim.integrators import RK4, ExponentialRK4, MultirateRK4, ScipyReference
 from tests.sim._open_loop import open_loop
 
 THRUST = (600.0, 100.0, 300.0, 0.0, 40.0, 20.0)
@@ -270,6 +270,32 @@ def test_an_off_fault_is_declared_after_the_residual_persists(rexrov: Any, off_r
     scale = np.abs(np.asarray(plain["f_ideal"])[after, 1]).max()
     assert scale > 10.0 * THRESHOLD
     assert np.abs(np.asarray(off_run["f_ideal"])[after, 1]).max() <= 1e-9 * scale
+
+
+@pytest.mark.parametrize(
+    "integ", [RK4(dt=2.5e-4), MultirateRK4(dt=0.005, substeps=20)], ids=["rk4", "multirate"]
+)
+def test_every_fixed_step_engine_runs_the_detector(rexrov: Any, integ: Any) -> None:
+    act = ActuatorSetup.build(rexrov, full=load_thruster_model("rexrov-2kn"), detector=_observer())
+    r = simulate(
+        rexrov,
+        auvtrack.load_mission("sampling"),
+        SpeedGradient(paper_gains()),
+        duration=2.0,
+        integrator=integ,
+        log_interval=0.005,
+        actuators=act,
+        faults=[ThrusterFault(time=T_FAULT, thruster=1, kind="off")],
+    )
+    assert r.ok, r.message
+    (d,) = r.solver["detector"]["declared"]
+    assert d["thruster"] == 1
+    # an off fault: the residual is the whole command from the fault's instant on
+    assert T_FAULT <= d["onset_s"] <= T_FAULT + integ.dt + 1e-9
+    assert PERSISTENCE - 1e-9 <= d["declared_s"] - d["onset_s"] <= PERSISTENCE + integ.dt + 1e-9
+    after = r.time >= d["declared_s"]
+    assert np.all(np.asarray(r["fault_gain_known"])[after, 1] == 0.0)
+    assert np.all(np.asarray(r["fault_gain_known"])[~after] == 1.0)
 
 
 def test_no_declaration_on_the_fault_free_run_and_the_premise(rexrov: Any, free: Any) -> None:
