@@ -71,6 +71,39 @@ class SpeedGradientController(_Digital):
     gamma_scale: float = Field(default=1.0, gt=0.0, allow_inf_nan=False)
     known_current: bool = False
     known_cable: bool = False
+    # robust adaptation (docs/controller.md, "Robust adaptation"): left out, the gains' own
+    # (off in every shipped preset); a number applies to all 17 groups
+    e_modification: float | list[float] | None = None
+    dead_zone: float | None = Field(default=None, ge=0.0, allow_inf_nan=False)
+    projection_radius: float | list[float] | None = None
+
+    @field_validator("e_modification", "projection_radius")
+    @classmethod
+    def _per_group(
+        cls, v: float | list[float] | None, info: ValidationInfo
+    ) -> float | list[float] | None:
+        if v is None:
+            return v
+        values = [v] * 17 if isinstance(v, int | float) else list(v)
+        if len(values) != 17:
+            raise ValueError(f"a number or 17 numbers (one per group U_1..U_17), got {len(values)}")
+        if info.field_name == "e_modification":
+            if any(not (x >= 0.0 and math.isfinite(x)) for x in values):
+                raise ValueError("e-modification nu_k must be finite numbers >= 0 (0: off)")
+        elif any(not (x > 0.0 and math.isfinite(x)) for x in values):
+            raise ValueError("projection radii M_k must be finite numbers > 0")
+        return v
+
+    def robust_update(self) -> dict[str, Any]:
+        """The gains fields these keys set (those given)."""
+        out: dict[str, Any] = {}
+        for key in ("e_modification", "projection_radius"):
+            v = getattr(self, key)
+            if v is not None:
+                out[key] = [float(v)] * 17 if isinstance(v, int | float) else [float(x) for x in v]
+        if self.dead_zone is not None:
+            out["dead_zone"] = float(self.dead_zone)
+        return out
 
 
 class ComputedTorqueController(_Digital):
@@ -697,6 +730,9 @@ def _speed_gradient(c: Any, vehicle: Any) -> Any:
         g = g.model_copy(
             update={"gamma": [(np.asarray(x, float) * c.gamma_scale).tolist() for x in g.gamma]}
         )
+    robust = c.robust_update()
+    if robust:  # validated as the scenario's keys
+        g = g.model_copy(update=robust)
     return SpeedGradient(g, known_current=c.known_current, known_cable=c.known_cable)
 
 
@@ -1054,17 +1090,23 @@ def _record(spec: ScenarioSpec, controller: Any, mission: Any) -> dict[str, Any]
         rec["controller"]["gains"] = gains.model_dump(mode="json")
     variations = mission.variations() if callable(getattr(mission, "variations", None)) else ()
     rec["mission_variations"] = [v.model_dump(mode="json") for v in variations]
+    geodetic = getattr(mission, "geodetic_record", None)
+    if callable(geodetic) and (geo := geodetic()) is not None:
+        # a geodetic mission's origin and start time: the result file's time units, its
+        # latitude/longitude channels and the ROS export's stamps read them
+        rec["geodetic"] = geo
     return rec
 
 
 def run_scenario(spec: ScenarioSpec, progress: Any = None, stream: Path | None = None) -> Any:
     """Simulate a scenario; ``progress(t, t_end)`` is called as the run advances; with
     ``stream`` the channels are written to that file as the run goes (``stream`` of
-    :func:`auvtrack.sim.engine.simulate`)."""
+    :func:`auvtrack.sim.engine.simulate`). A geodetic mission's run carries the vehicle's
+    latitude, longitude and height (:func:`with_geodetic`)."""
     from auvtrack.sim.engine import simulate
 
     parts = build(spec)
-    return simulate(
+    result = simulate(
         parts["vehicle"],
         parts["mission"],
         parts["controller"],
@@ -1072,3 +1114,22 @@ def run_scenario(spec: ScenarioSpec, progress: Any = None, stream: Path | None =
         stream=stream,
         **parts["kwargs"],
     )
+    return with_geodetic(result, parts["mission"])
+
+
+def with_geodetic(result: Any, mission: Any) -> Any:
+    """``result`` with the channels ``latitude``, ``longitude`` and ``height`` (WGS84; from
+    ``eta_n`` through :func:`auvtrack.guidance.geodetic.ned_to_geodetic`) when ``mission``
+    has an origin; as it is otherwise."""
+    from auvtrack.guidance.geodetic import GEODETIC_CHANNELS, geodetic_channels
+    from auvtrack.sim.result import Channel
+
+    origin = getattr(mission, "origin", None)
+    if origin is None or "eta_n" not in result.channels:
+        return result
+    data = geodetic_channels(result["eta_n"], origin)
+    extra = {
+        name: Channel(data[name], units, (), description)
+        for name, (units, description) in GEODETIC_CHANNELS.items()
+    }
+    return result.with_channels(extra)
