@@ -61,11 +61,14 @@ def cf_check(path: Path, *, may_raise: bool = False) -> list[tuple[int, str, lis
 
 
 def assert_same_channels(
-    a: SimulationResult, b: SimulationResult, *, same_scenario: bool = True
+    a: SimulationResult, b: SimulationResult, *, same_scenario: bool = True,
+    added: frozenset[str] = frozenset(),
 ) -> None:
+    """a and b hold the same channels bit for bit; ``added``: channels a may hold beyond
+    b's (channels the code gained after b's file was written)."""
     np.testing.assert_array_equal(a.time, b.time)
-    assert list(a.channels) == list(b.channels)
-    for name in a.channels:
+    assert [n for n in a.channels if n not in added] == list(b.channels)
+    for name in b.channels:
         x, y = a.channels[name], b.channels[name]
         np.testing.assert_array_equal(x.data, y.data, err_msg=name)
         assert x.data.dtype == y.data.dtype, name

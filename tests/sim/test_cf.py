@@ -323,8 +323,9 @@ def test_files_written_before_cf_still_load(tmp_path: Path) -> None:
             assert ch.dims == var.dimensions[1:]
     assert old.channels["eta_n"].units == "m,m,m,rad,rad,rad"
     again = case_study(["duration=0.5"])
-    # the channels bit for bit; the scenario record has gained keys since (their defaults)
-    assert_same_channels(again, old, same_scenario=False)
+    # the channels bit for bit; the scenario record has gained keys since (their defaults),
+    # and the run the channel u_norm (||U_k||_F per group, robust adaptation's monitor)
+    assert_same_channels(again, old, same_scenario=False, added=frozenset({"u_norm"}))
     assert_contained(old.scenario, again.scenario)
     resaved = load_result(old.save(tmp_path / "result.nc"))
     assert_same_channels(old, resaved)

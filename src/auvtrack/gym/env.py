@@ -530,12 +530,15 @@ class TrackPathEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._dt = dt
         self._t_buf = np.empty(4)
         self._x_buf = np.empty((4, n))
+        # no sensors here: the segment's sensing arguments empty (the observation is the
+        # true state's, docs/gym.md)
+        self._sensing = driver.sensing_arrays(n)
         self._seg = entry_point(
             segment,
             (
                 work[0], self.t0, dt, 0, 0, self._n_steps, loop.t_end, loop.breaks, self._m,
                 loop.ctx, self._t_buf, self._x_buf, self._chain_sub, self._hist, self._etd,
-                self._counts, work, True, driver.buf, 0.0,
+                self._counts, work, True, driver.buf, 0.0, *self._sensing,
             ),
         )
         self._loop, self._driver = loop, driver
@@ -611,7 +614,7 @@ class TrackPathEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         st, _, t_stop, bad, _ = self._seg(
             x, self.t0, self._dt, begin, end, self._n_steps, loop.t_end, loop.breaks, self._m,
             loop.ctx, self._t_buf, self._x_buf, self._chain_sub, self._hist, self._etd,
-            self._counts, work, True, driver.buf, 0.0,
+            self._counts, work, True, driver.buf, 0.0, *self._sensing,
         )
         self._k += 1
         obs = self._observation(self._k)
