@@ -5,6 +5,10 @@ datasheet noise (``sensing.noise_scale``); and the same on the truth (no noise) 
 reference.
 
     .venv/bin/python scripts/noise_table.py [--duration S] [--mission NAME] [--out FILE]
+        [--controllers LABELS] [--noise SCALES]
+
+    (the one-hour survey: --mission survey-hour --controllers "paper's law,+ e-mod 1"
+     --out docs/figures/noise_table_survey_hour.md)
 
 Per run: the RMS and peak position tracking error |p - p_r| over the run, the peak after
 the first 60 s, the estimate's RMS position error, the mean NEES, the parameter drift
@@ -80,7 +84,16 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=None, help="s (default: the mission)")
     ap.add_argument("--mission", default=None, help="another mission (e.g. survey-current)")
     ap.add_argument("--out", type=Path, default=Path("docs/figures/noise_table.md"))
+    ap.add_argument("--controllers", default=",".join(CONTROLLERS),
+                    help="comma-separated labels of CONTROLLERS (default: all)")
+    ap.add_argument("--noise", default=",".join(f"{k:g}" for k in NOISE),
+                    help="comma-separated noise scales (default 1,3,10); the truth is run too")
     args = ap.parse_args()
+    chosen = [c.strip() for c in args.controllers.split(",")]
+    unknown = [c for c in chosen if c not in CONTROLLERS]
+    if unknown:
+        ap.error(f"unknown controllers {unknown}; known: {list(CONTROLLERS)}")
+    scales = [float(k) for k in args.noise.split(",")]
     common = []
     if args.duration is not None:
         common.append(f"duration={args.duration}")
@@ -90,8 +103,9 @@ def main() -> None:
             "estimate RMS mm | mean NEES | sum ||U_k|| end | peak | sum ||U_k - U_k*|| end | "
             "wall s |")  # fmt: skip
     lines = [head, "|" + "---|" * 12]
-    for label, over in CONTROLLERS.items():
-        for noise in [0.0, *NOISE]:
+    for label in chosen:
+        over = CONTROLLERS[label]
+        for noise in [0.0, *scales]:
             o = [*common, *over]
             if noise == 0.0:
                 o.append('sensing.controller_reads="truth"')  # the exact state
@@ -113,7 +127,8 @@ def main() -> None:
             )
             print(lines[-1], flush=True)
     text = (
-        f"<!-- written by scripts/noise_table.py {' '.join(common)}; do not edit -->\n"
+        f"<!-- written by scripts/noise_table.py {' '.join(common)} controllers: "
+        f"{', '.join(chosen)}; noise {args.noise}; do not edit -->\n"
         + "\n".join(lines)
         + "\n"
     )
