@@ -263,3 +263,26 @@ def test_with_changes_appends_and_keeps_the_seeded_changes_reproducible() -> Non
     # the random change draws from the same child seed: before the first level they agree
     for t in (0.0, 7.5, 19.0):
         np.testing.assert_array_equal(extended.packed(4).value(t), noisy.packed(4).value(t))
+
+
+def test_current_rate_is_the_slope_of_the_interpolated_current() -> None:
+    """current_rate == the central difference of current_at inside each knot interval
+    (the interpolant is linear there: exact to round-off), right-continuous at a knot, and
+    zero outside the table and for a single knot."""
+    from auvtrack.dynamics.environment import current_at, current_rate
+
+    grid = np.array([0.0, 2.0, 5.0, 9.0])
+    values = np.array([[0.0, 0.1, 0.0], [0.3, -0.2, 0.05], [0.3, 0.4, 0.0], [-0.1, 0.0, 0.2]])
+    rate, a, b = np.empty(3), np.empty(3), np.empty(3)
+    for t in (0.5, 1.9, 2.7, 4.99, 6.0, 8.5):
+        current_rate(t, grid, values, rate)
+        current_at(t + 1e-4, grid, values, a)
+        current_at(t - 1e-4, grid, values, b)
+        np.testing.assert_allclose(rate, (a - b) / 2e-4, rtol=0.0, atol=1e-9)
+    current_rate(2.0, grid, values, rate)  # at a knot: the interval that starts there
+    np.testing.assert_allclose(rate, (values[2] - values[1]) / 3.0, rtol=1e-15)
+    for t in (-1.0, 9.0, 12.0):
+        current_rate(t, grid, values, rate)
+        assert np.all(rate == 0.0)
+    current_rate(1.0, grid[:1], values[:1], rate)
+    assert np.all(rate == 0.0)

@@ -222,16 +222,40 @@ def current_at(t: float, grid: np.ndarray, values: np.ndarray, out: np.ndarray) 
         for i in range(3):
             out[i] = values[n - 1, i]
         return
-    lo, hi = 0, n - 1  # grid[lo] < t < grid[hi]
+    lo = _knot_interval(t, grid)
+    hi = lo + 1
+    w = (t - grid[lo]) / (grid[hi] - grid[lo])
+    for i in range(3):
+        out[i] = (1.0 - w) * values[lo, i] + w * values[hi, i]
+
+
+@njit(cache=True, inline="always")
+def _knot_interval(t: float, grid: np.ndarray) -> int:
+    """The k with grid[k] <= t < grid[k+1], by bisection; grid[0] < t < grid[-1]."""
+    lo, hi = 0, grid.shape[0] - 1  # grid[lo] < t < grid[hi]
     while hi - lo > 1:
         mid = (lo + hi) // 2
         if grid[mid] <= t:
             lo = mid
         else:
             hi = mid
-    w = (t - grid[lo]) / (grid[hi] - grid[lo])
+    return lo
+
+
+@njit(cache=True, error_model="numpy")
+def current_rate(t: float, grid: np.ndarray, values: np.ndarray, out: np.ndarray) -> None:
+    """dV_c/dt of :func:`current_at` at t into ``out`` (3,): the slope of the knot interval
+    [grid[k], grid[k+1]) holding t (right-continuous at the knots); zero outside the table
+    and for one knot."""
     for i in range(3):
-        out[i] = (1.0 - w) * values[lo, i] + w * values[hi, i]
+        out[i] = 0.0
+    n = values.shape[0]
+    if n < 2 or t < grid[0] or t >= grid[n - 1]:
+        return
+    lo = _knot_interval(t, grid)
+    h = grid[lo + 1] - grid[lo]
+    for i in range(3):
+        out[i] = (values[lo + 1, i] - values[lo, i]) / h
 
 
 class WrenchLevel(Frozen):

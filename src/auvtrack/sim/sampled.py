@@ -89,57 +89,30 @@ def measurement_size(n_thrusters: int, n_ctrl: int = 0) -> int:
     return M_F + 2 * n_thrusters + 6 + n_ctrl
 
 
-@njit(cache=True)
-def law_sample(
-    t: float, x: np.ndarray, ctx: Any, period: float, scratch: np.ndarray, meas: np.ndarray
+@njit(cache=True, inline="always")
+def _law_advance(x: np.ndarray, ctx: Any, period: float, meas: np.ndarray) -> None:
+    """U_k = U_{k-1} + T U'_{k-1}, the derivative kept in ``meas`` at the last sample (zero
+    before the first); with the speed-gradient law's projection on, U_k is put back into
+    its balls (:func:`auvtrack.control.speed_gradient.project_matrices`)."""
+    nc = ctx.flags[F_N_CTRL]
+    base = meas.shape[0] - 6 - nc
+    for i in range(nc):
+        x[U_OFFSET + i] += period * meas[base + 6 + i]
+    robust = ctx.gains
+    if robust[7][R_PROJECTION] != 0.0:
+        project_matrices(x[U_OFFSET : U_OFFSET + nc], robust[6], robust[8])
+
+
+@njit(cache=True, inline="always")
+def _law_evaluate(
+    t: float, xl: np.ndarray, ctx: Any, scratch: np.ndarray, meas: np.ndarray
 ) -> None:
-    """A compiled law at a sample instant t_k (:class:`auvtrack.control.base.Sampled`): its
-    state advances by the derivative found at the last sample held over the period, U_k =
-    U_{k-1} + T U'_{k-1} (zero before the first), then the law is evaluated at (t_k, x) with
-    U_k: its command into ``meas`` (after the thruster blocks) and its state derivative kept
-    there for the next sample. The loop's ``sampled`` flag is cleared for that evaluation
-    only. With the speed-gradient law's projection on, U_k is put back into its balls after
-    the step (:func:`auvtrack.control.speed_gradient.project_matrices`)."""
+    """The law at (t, xl), the loop's ``sampled`` flag cleared for that evaluation only:
+    its command into ``meas`` (after the thruster blocks) and its state derivative kept
+    there for the next sample."""
     flags = ctx.flags
     nc = flags[F_N_CTRL]
     base = meas.shape[0] - 6 - nc
-    for i in range(nc):
-        x[U_OFFSET + i] += period * meas[base + 6 + i]
-    robust = ctx.gains
-    if robust[7][R_PROJECTION] != 0.0:
-        project_matrices(x[U_OFFSET : U_OFFSET + nc], robust[6], robust[8])
-    flags[F_SAMPLED] = 0
-    control_signals(t, t, x, ctx, scratch)
-    flags[F_SAMPLED] = 1
-    sig = ctx.signals
-    for i in range(6):
-        meas[base + i] = sig[SIG_TAU_CMD + i]
-    for i in range(nc):
-        meas[base + 6 + i] = scratch[U_OFFSET + i]
-
-
-@njit(cache=True)
-def law_sample_at(
-    t: float, x: np.ndarray, est: np.ndarray, ctx: Any, period: float, scratch: np.ndarray,
-    meas: np.ndarray, xl: np.ndarray,
-) -> None:  # fmt: skip
-    """:func:`law_sample` with the law reading the estimate: its state advances in ``x``
-    as there (projected as there), then the law is evaluated at (t, xl), xl = x with the
-    pose and velocity
-    replaced by ``est`` (12,) (the filter's eta_n, nu_b; :mod:`auvtrack.sim.sensing_loop`).
-    Called from Python at each sample instant, after the estimator."""
-    flags = ctx.flags
-    nc = flags[F_N_CTRL]
-    base = meas.shape[0] - 6 - nc
-    for i in range(nc):
-        x[U_OFFSET + i] += period * meas[base + 6 + i]
-    robust = ctx.gains
-    if robust[7][R_PROJECTION] != 0.0:
-        project_matrices(x[U_OFFSET : U_OFFSET + nc], robust[6], robust[8])
-    for i in range(x.shape[0]):
-        xl[i] = x[i]
-    for i in range(12):
-        xl[i] = est[i]
     flags[F_SAMPLED] = 0
     control_signals(t, t, xl, ctx, scratch)
     flags[F_SAMPLED] = 1
@@ -148,6 +121,35 @@ def law_sample_at(
         meas[base + i] = sig[SIG_TAU_CMD + i]
     for i in range(nc):
         meas[base + 6 + i] = scratch[U_OFFSET + i]
+
+
+@njit(cache=True)
+def law_sample(
+    t: float, x: np.ndarray, ctx: Any, period: float, scratch: np.ndarray, meas: np.ndarray
+) -> None:
+    """A compiled law at a sample instant t_k (:class:`auvtrack.control.base.Sampled`): its
+    state advances by the derivative found at the last sample held over the period
+    (:func:`_law_advance`), then the law is evaluated at (t_k, x) with U_k
+    (:func:`_law_evaluate`)."""
+    _law_advance(x, ctx, period, meas)
+    _law_evaluate(t, x, ctx, scratch, meas)
+
+
+@njit(cache=True)
+def law_sample_at(
+    t: float, x: np.ndarray, est: np.ndarray, ctx: Any, period: float, scratch: np.ndarray,
+    meas: np.ndarray, xl: np.ndarray,
+) -> None:  # fmt: skip
+    """:func:`law_sample` with the law reading the estimate: its state advances in ``x``
+    as there, then the law is evaluated at (t, xl), xl = x with the pose and velocity
+    replaced by ``est`` (12,) (the filter's eta_n, nu_b; :mod:`auvtrack.sim.sensing_loop`).
+    Called from Python at each sample instant, after the estimator."""
+    _law_advance(x, ctx, period, meas)
+    for i in range(x.shape[0]):
+        xl[i] = x[i]
+    for i in range(12):
+        xl[i] = est[i]
+    _law_evaluate(t, xl, ctx, scratch, meas)
 
 
 @njit(cache=True)

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from auvtrack.dynamics.environment import current_rate
 from auvtrack.dynamics.kinematics import rotation_nb
 from auvtrack.errors import ConfigError
 from auvtrack.sensing import eskf as ek
@@ -84,27 +85,6 @@ TRUTH_COLUMNS = {
 _ON_GRID = 1e-9
 
 
-@njit(cache=True, inline="always")
-def _current_rate(t: float, grid: np.ndarray, values: np.ndarray, out: np.ndarray) -> None:
-    """dV_c/dt of the current table's linear interpolation at t (the slope of the knot
-    interval [grid[k], grid[k+1]) holding t; zero outside the table and for one knot)."""
-    for i in range(3):
-        out[i] = 0.0
-    n = values.shape[0]
-    if n < 2 or t < grid[0] or t >= grid[n - 1]:
-        return
-    lo, hi = 0, n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if grid[mid] <= t:
-            lo = mid
-        else:
-            hi = mid
-    h = grid[hi] - grid[lo]
-    for i in range(3):
-        out[i] = (values[hi, i] - values[lo, i]) / h
-
-
 @njit(cache=True)
 def truth_row(t: float, x: np.ndarray, f: np.ndarray, ctx: Any, row: np.ndarray) -> None:
     """The truth row (``TR_*``) at t from the state x (Euler layout) and its derivative f
@@ -113,7 +93,7 @@ def truth_row(t: float, x: np.ndarray, f: np.ndarray, ctx: Any, row: np.ndarray)
     r = np.empty((3, 3))
     rotation_nb(x[3], x[4], x[5], r)
     vc_dot = np.empty(3)
-    _current_rate(t, ctx.current_grid, ctx.current_values, vc_dot)
+    current_rate(t, ctx.current_grid, ctx.current_values, vc_dot)
     row[TR_T] = t
     for i in range(6):
         row[TR_ETA + i] = x[i]
