@@ -1,7 +1,8 @@
 """Sensor models (issue 19, item 1): data files of sensors loaded into validated specs, and
 compiled sampling kernels that turn the truth into readings with noise and bias.
 
-So far, standalone, not yet in the closed loop (docs/sensors.md): the IMU
+Standalone (docs/sensors.md) and, through :mod:`auvtrack.sensing.online` and
+``[sensing]``, in the sampled closed loop (docs/estimation.md): the IMU
 (:mod:`auvtrack.sensing.imu`), the DVL (:mod:`auvtrack.sensing.dvl`), depth from pressure
 (:mod:`auvtrack.sensing.pressure`), the compass (:mod:`auvtrack.sensing.compass`), the USBL
 (:mod:`auvtrack.sensing.usbl`) and GNSS at the surface (:mod:`auvtrack.sensing.gnss`).
