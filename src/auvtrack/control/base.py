@@ -229,9 +229,10 @@ class Measurement:
         ``controller_reads = "estimate"``, ``eta_n`` and ``nu_b`` above are its ``eta_n``
         and ``nu_b``, not the truth).
     readings : mapping
-        With ``[sensing]``: by sensor name, the readings its last sample period brought (the
-        fields of its record, ``t`` and ``t_delivered`` included; a reading is for the
-        controller once ``t_delivered`` <= t).
+        With ``[sensing]``: by sensor name, its latest block of readings: those of the last
+        sample period that brought any (the fields of its record, ``t`` and
+        ``t_delivered`` included; a reading is for the controller once
+        ``t_delivered`` <= t).
     """
 
     t: float
